@@ -12,6 +12,7 @@ of 0.4 s, 5 people within 5 m, the LoCoBot limits, an 800-beam scan of a room wi
 - `<name> threads=2`: mppi-nar and mppi-niar with `threads: 2` (torch on both cores while planning).
 - `predictor_ms`: the learned predictors alone on the prepared problem: `begin` (once per
   planning step) and `predict` for K = 800 plans (once per MPPI iteration; CEM does it 3 times).
+- `nar_rollout_ms_by_size`: the NAR rollout of `predict` alone for fresh models of other widths.
 
 Weights: planner/weights/<model>.pt; while they are absent, freshly initialised models of the
 default size are used (speed does not depend on the weights' values) and `weights` says so.
@@ -40,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from benchmarks.planners import observation  # noqa: E402
 from planner import learned  # noqa: E402
 from planner.api import make  # noqa: E402
-from planner.models.nar import NAR  # noqa: E402
+from planner.models.nar import NAR, NARConfig  # noqa: E402
 from planner.models.niar import NIAR  # noqa: E402
 from planner.sampling import torch_threads  # noqa: E402
 from tests.planner.toyworld import CONTEXT  # noqa: E402
@@ -134,7 +135,37 @@ def main() -> None:
                         predict.append(t2 - t1)
             breakdown[predictor.name] = {"begin_ms": median_ms(begin), "predict_800_ms": median_ms(predict)}
         out["predictor_ms"] = breakdown
+        out["nar_rollout_ms_by_size"] = nar_sizes(planners["mppi-nar"].core, obs, args.repeats)
     print(json.dumps(out, indent=2))
+
+
+def nar_sizes(core, obs, repeats: int) -> dict[str, float]:
+    """The NAR best-response rollout alone (800 plans, the benchmark scene) for fresh models of other
+    widths (LSTM hidden / pooling width; speed does not depend on the weights' values): where the
+    time goes as the model shrinks. One thread; medians over `repeats` calls, sizes interleaved."""
+    problem = core.prepare(obs)
+    plans = core.dynamics.rollout(problem.start, torch.zeros(800, 12, 2))[..., :2]
+    scene_hist, scene_valid = learned.joint_history(problem.scene)
+    a = scene_hist.shape[0]
+    fixed = plans.new_zeros(800, 12, a, 2)
+    fixed[:, :, 0] = plans
+    mask = torch.zeros(a, dtype=torch.bool)
+    mask[0] = True
+    goals = core.predictor.goals
+    runs = {}
+    with torch.random.fork_rng(devices=[]), torch_threads(1):
+        torch.manual_seed(0)
+        for hidden, pool in ((32, 32), (16, 16), (8, 8)):
+            model = NAR(NARConfig(hidden=hidden, pool=pool)).eval()
+            runs[f"hidden {hidden} pool {pool}"] = (model, model.encode_scene(scene_hist, scene_valid))
+        times: dict[str, list[float]] = {name: [] for name in runs}
+        for i in range(WARMUP + repeats):
+            for name, (model, scene) in runs.items():
+                t0 = time.perf_counter()
+                model.rollout(scene, goals, 800, 12, None, fixed, mask)
+                if i >= WARMUP:
+                    times[name].append(time.perf_counter() - t0)
+    return {name: median_ms(t) for name, t in times.items()}
 
 
 if __name__ == "__main__":

@@ -116,13 +116,49 @@ def transformer(d_model: int, heads: int, layers: int) -> nn.TransformerEncoder:
     return nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
 
 
+def run_transformer(stack: nn.TransformerEncoder, x: torch.Tensor, padding: torch.Tensor | None = None,
+                    causal: torch.Tensor | None = None) -> torch.Tensor:
+    """`stack(x, mask=causal, src_key_padding_mask=padding)` for a `transformer` stack; x (N, L, d),
+    padding (N, L) bool (True: a padded step), causal (L, L) additive float mask (-inf above the
+    diagonal) or None.
+
+    In inference (eval mode, no gradients) each layer's fused kernel is called directly with the
+    masks the module would give it: the same kernel and the same numbers (tested bit for bit),
+    without the module's per-call eligibility checks, which cost as much as the kernel for the
+    planner's small batches (6 agents x 8 steps, one core: 110 us a layer called directly, 120-460
+    us through the module, varying with the machine's load). Training, gradient-enabled calls and
+    layers the fused kernel does not cover (the module's own conditions) go through the module.
+    """
+    if stack.training or torch.is_grad_enabled() or not all(_fused_ok(layer) for layer in stack.layers):
+        return stack(x, mask=causal, src_key_padding_mask=padding, is_causal=causal is not None)
+    pad = None
+    if padding is not None:  # as the module's canonical mask: 0 where kept, -inf where padded
+        pad = torch.zeros(padding.shape, dtype=x.dtype).masked_fill_(padding, float("-inf"))
+    for layer in stack.layers:
+        attn = layer.self_attn
+        mask, mask_type = attn.merge_masks(causal, pad, x)
+        x = torch._transformer_encoder_layer_fwd(
+            x, attn.embed_dim, attn.num_heads, attn.in_proj_weight, attn.in_proj_bias, attn.out_proj.weight,
+            attn.out_proj.bias, layer.activation_relu_or_gelu == 2, layer.norm_first, layer.norm1.eps,
+            layer.norm1.weight, layer.norm1.bias, layer.norm2.weight, layer.norm2.bias, layer.linear1.weight,
+            layer.linear1.bias, layer.linear2.weight, layer.linear2.bias, mask, mask_type)
+    return x
+
+
+def _fused_ok(layer: nn.TransformerEncoderLayer) -> bool:
+    """The layer conditions of `nn.TransformerEncoderLayer`'s fused path (those a model can change)."""
+    attn = layer.self_attn
+    return bool(attn.batch_first and attn.in_proj_bias is not None and attn._qkv_same_embed_dim
+                and layer.activation_relu_or_gelu and layer.norm1.eps == layer.norm2.eps and attn.num_heads % 2 == 0)
+
+
 def encode_history(token: nn.Linear, pos: torch.Tensor, encoder: nn.TransformerEncoder, hist: torch.Tensor,
                    valid: torch.Tensor) -> torch.Tensor:
     """(N, d) the encoder's output at the current step (always valid) for histories (N, O, 2) in each
     agent's frame: tokens of `history_features` plus the positional embedding `pos` (O, d), padded
     steps masked."""
     x = token(history_features(hist, valid)) + pos
-    return encoder(x, src_key_padding_mask=~valid)[:, -1]
+    return run_transformer(encoder, x, padding=~valid)[:, -1]
 
 
 # ---- checkpoints ----

@@ -210,81 +210,105 @@ class NAR(common.Saved, nn.Module):
         The same function as calling `step` for every agent and step (tests/planner/test_nar_rollout.py
         keeps that reference and checks the two agree to float rounding), arranged for speed, since
         MPPI-NAR runs it on 800 plans x 6 agents every planning step:
-        - agent-major state (A, K, ...), so each agent's rotation is a broadcast (A, 1) factor;
+        - feature-major state: every quantity is a stack of contiguous (A, K) planes (x, y, each
+          gate unit, ...) and the layers multiply from the left (W @ X). Elementwise kernels on
+          strided slices of a row-major (A, K, F) layout ran 4-9x slower than on contiguous memory
+          here (sigmoid on 48 of 64 columns: 578 against 142 us);
+        - each agent's rotation is a broadcast (A, 1) factor;
         - the input scales and biases folded into the weight matrices once per call, biases as a
-          constant-1 input column (an addmm first copies its bias into the whole output);
+          constant-1 input row (an addmm first copies its bias into the whole output);
         - the pooling's second bias added after the max (max(z) + b = max(z + b));
         - an empty neighbour slot repeats the agent's nearest neighbour instead of being masked
           (a duplicate does not change a max); agents with no neighbour pool to 0 as in `step`;
-        - the LSTM cell written out with its gates reordered [i, f, o, g]: one sigmoid for three.
-        Measured on the benchmark scene (6 agents, K 800, T 12, one thread): 150 -> 90 ms.
+        - the LSTM gates reordered [i, f, o, g]: one sigmoid for three.
+        Measured on the benchmark scene (6 agents, K 800, T 12, hidden and pool 32, one thread):
+        150 ms for the plain loop, 87 ms row-major, 57 ms feature-major (this one); the three
+        matrix products of a step are about 20 ms of it (benchmarks/learned_planners.py).
         """
         cfg = self.config
         a_n, k_n, m_n = scene.origin.shape[0], batch, scene.nb_index.shape[1]
         hid, pool = cfg.hidden, cfg.pool
+        n = a_n * k_n
         dtype = scene.origin.dtype
         cos, sin = scene.rot[:, 0, 0, None], scene.rot[:, 0, 1, None]  # (A, 1): R = [[c, s], [-s, c]]
-        cos3, sin3 = cos[:, None], sin[:, None]
+        cos3, sin3 = cos[:, None], sin[:, None]  # (A, 1, 1)
 
-        def to_agent(v: torch.Tensor, cs: torch.Tensor, sn: torch.Tensor) -> torch.Tensor:
-            return torch.stack([cs * v[..., 0] + sn * v[..., 1], cs * v[..., 1] - sn * v[..., 0]], -1)
+        def to_agent(vx: torch.Tensor, vy: torch.Tensor, cs: torch.Tensor, sn: torch.Tensor,
+                     out: torch.Tensor) -> None:
+            torch.mul(vx, cs, out=out[0]).addcmul_(vy, sn)
+            torch.mul(vy, cs, out=out[1]).addcmul_(vx, sn, value=-1.0)
 
         l1, l2 = self.pool_mlp[0], self.pool_mlp[2]
-        # pooling input row [rel pos (2), rel step (2), 1] in the agent frame
-        w1 = torch.cat([l1.weight[:, :2] * POS_SCALE, l1.weight[:, 2:] * STEP_SCALE, l1.bias[:, None]], 1).t().contiguous()
-        w2 = l2.weight.t().contiguous()
-        # LSTM input row [ego step (2), goal (2), pooled (P), h (H), 1], gate columns [i, f, o, g]
+        # pooling input rows [rel pos (2), rel step (2), 1] in the agent frame
+        w1 = torch.cat([l1.weight[:, :2] * POS_SCALE, l1.weight[:, 2:] * STEP_SCALE, l1.bias[:, None]], 1)
+        w2, b2 = l2.weight, l2.bias[:, None, None]
+        # LSTM input rows [ego step (2), goal (2), pooled (P), h (H), 1], gate rows [i, f, o, g]
         wih = self.cell.weight_ih
         order = torch.cat([torch.arange(0, 2 * hid), torch.arange(3 * hid, 4 * hid), torch.arange(2 * hid, 3 * hid)])
         w_in = torch.cat([wih[:, :2] * STEP_SCALE, wih[:, 2:4] * POS_SCALE, wih[:, 4:], self.cell.weight_hh,
-                          (self.cell.bias_ih + self.cell.bias_hh)[:, None]], 1)[order].t().contiguous()
-        w_head = self.head.weight.t().contiguous()
+                          (self.cell.bias_ih + self.cell.bias_hh)[:, None]], 1)[order].contiguous()
+        w_head, b_head = self.head.weight, self.head.bias[:, None]
         nb_flat = torch.where(scene.nb_mask, scene.nb_index, scene.nb_index[:, :1]).reshape(-1)
         all_have = bool(scene.nb_mask.all())
-        has_nb = scene.nb_mask.any(1).to(dtype)[:, None, None]  # (A, 1, 1)
+        has_nb = scene.nb_mask.any(1).to(dtype)[:, None]  # (A, 1)
 
-        pos = scene.origin[:, None, :].expand(a_n, k_n, 2).contiguous()
-        step = scene.step[:, None, :].expand(a_n, k_n, 2).contiguous()
-        x = torch.empty(a_n, k_n, 4 + pool + hid + 1, dtype=dtype)
-        ego, goal_rel, pooled, h = x[..., 0:2], x[..., 2:4], x[..., 4:4 + pool], x[..., 4 + pool:4 + pool + hid]
-        h.copy_(scene.h[:, None, :].expand(a_n, k_n, hid))
-        x[..., -1] = 1.0
-        rel = torch.empty(a_n, m_n, k_n, 5, dtype=dtype)
-        rel[..., 4] = 1.0
-        c = scene.c[:, None, :].expand(a_n, k_n, hid).contiguous()
+        state = torch.empty(4, a_n, k_n, dtype=dtype)  # planes x, y, step x, step y (world)
+        state[:2] = scene.origin.t()[:, :, None]
+        state[2:] = scene.step.t()[:, :, None]
+        pos, step = state[:2], state[2:]
+        x = torch.empty(4 + pool + hid + 1, a_n, k_n, dtype=dtype)
+        ego, goal_rel, pooled, h = x[0:2], x[2:4], x[4:4 + pool], x[4 + pool:4 + pool + hid]
+        h.copy_(scene.h.t()[:, :, None])
+        x[-1] = 1.0
+        x2 = x.view(-1, n)
+        rel = torch.empty(5, a_n, m_n, k_n, dtype=dtype)
+        rel[4] = 1.0
+        c = scene.c.t()[:, :, None].expand(hid, a_n, k_n).reshape(hid, n)
+        goal_x, goal_y = goals[:, 0, None], goals[:, 1, None]  # (A, 1)
         ll = torch.zeros(a_n, k_n, dtype=dtype)
+        action = torch.empty(2, a_n, k_n, dtype=dtype)
         if noise is not None:
-            noise = noise.permute(1, 2, 0, 3)  # (T, A, K, 2)
+            noise = noise.permute(1, 3, 2, 0).contiguous()  # (T, 2, A, K)
         if fixed_mask is not None:
-            fixed_xy = fixed_xy.permute(1, 2, 0, 3)
+            fixed_xy = fixed_xy.permute(1, 3, 2, 0)  # (T, 2, A, K)
             fixed = torch.nonzero(fixed_mask).reshape(-1)
-        out = torch.empty(horizon, a_n, k_n, 2, dtype=dtype)
+        out = torch.empty(horizon, 2, a_n, k_n, dtype=dtype)
         for t in range(horizon):
-            state = torch.cat([pos, step], -1)  # (A, K, 4) world
-            d = state[nb_flat].view(a_n, m_n, k_n, 4) - state[:, None]
-            rel[..., 0:2] = to_agent(d[..., 0:2], cos3, sin3)
-            rel[..., 2:4] = to_agent(d[..., 2:4], cos3, sin3)
-            z = torch.mm(torch.mm(rel.view(-1, 5), w1).relu_(), w2).view(a_n, m_n, k_n, pool)
-            torch.amax(z, 1, out=pooled)
-            pooled += l2.bias
+            d = state[:, nb_flat].view(4, a_n, m_n, k_n) - state[:, :, None]
+            to_agent(d[0], d[1], cos3, sin3, rel[0:2])
+            to_agent(d[2], d[3], cos3, sin3, rel[2:4])
+            z = torch.mm(w2, torch.mm(w1, rel.view(5, -1)).relu_()).view(pool, a_n, m_n, k_n)
+            torch.amax(z, 2, out=pooled)
+            pooled += b2
             if not all_have:
                 pooled *= has_nb
-            ego.copy_(to_agent(step, cos, sin))
-            goal_rel.copy_(to_agent(goals[:, None] - pos, cos, sin))
-            gates = torch.mm(x.view(a_n * k_n, -1), w_in).view(a_n, k_n, 4 * hid)
-            sig = torch.sigmoid(gates[..., :3 * hid])
-            c = sig[..., hid:2 * hid] * c + sig[..., :hid] * torch.tanh(gates[..., 3 * hid:])
-            torch.mul(sig[..., 2 * hid:], torch.tanh(c), out=h)
-            raw = torch.addmm(self.head.bias, h.reshape(a_n * k_n, hid), w_head).view(a_n, k_n, 5)
-            mu = raw[..., :2] / STEP_SCALE  # agent frame
-            l11, l21, l22 = common.cholesky(raw[..., 2:])
-            action = mu.clone() if noise is None else mu + common.colour(noise[t], l11, l21, l22)
+            to_agent(step[0], step[1], cos, sin, ego)
+            to_agent(goal_x - pos[0], goal_y - pos[1], cos, sin, goal_rel)
+            gates = torch.mm(w_in, x2)  # (4H, A K)
+            sig = torch.sigmoid(gates[:3 * hid])
+            c = torch.addcmul(sig[:hid] * torch.tanh(gates[3 * hid:]), sig[hid:2 * hid], c)
+            torch.mul(sig[2 * hid:], torch.tanh(c), out=h.view(hid, n))
+            raw = torch.addmm(b_head, w_head, h.view(hid, n)).view(5, a_n, k_n)
+            mu = raw[:2] * (1.0 / STEP_SCALE)  # agent frame
+            l11, l21, l22 = common.cholesky(raw[2:].movedim(0, -1))
+            if noise is None:
+                action.copy_(mu)
+            else:
+                torch.addcmul(mu[0], l11, noise[t, 0], out=action[0])
+                torch.addcmul(mu[1], l21, noise[t, 0], out=action[1]).addcmul_(l22, noise[t, 1])
             if fixed_mask is not None:
-                action[fixed] = to_agent(fixed_xy[t, fixed] - pos[fixed], cos[fixed], sin[fixed])
-            ll += common.gaussian_log_prob(action, mu, l11, l21, l22)
+                planned = fixed_xy[t][:, fixed] - pos[:, fixed]  # (2, F, K) world
+                local = torch.empty_like(planned)
+                to_agent(planned[0], planned[1], cos[fixed], sin[fixed], local)
+                action[:, fixed] = local
+            # log N(action; mu, L L^T), L^-1 by forward substitution (common.gaussian_log_prob)
+            e = action - mu
+            w1e = e[0] / l11
+            w2e = (e[1] - l21 * w1e) / l22
+            ll -= w1e.square_().add_(w2e.square_()).mul_(0.5).add_(l11.log()).add_(l22.log()).add_(common.LOG_2PI)
             # back to the world frame: R^T a
-            step = torch.stack([cos * action[..., 0] - sin * action[..., 1],
-                                sin * action[..., 0] + cos * action[..., 1]], -1)
-            pos = pos + step
+            torch.mul(action[0], cos, out=step[0]).addcmul_(action[1], sin, value=-1.0)
+            torch.mul(action[0], sin, out=step[1]).addcmul_(action[1], cos)
+            pos += step
             out[t] = pos
-        return out.permute(2, 0, 1, 3), ll.t()
+        return out.permute(3, 0, 2, 1), ll.t()

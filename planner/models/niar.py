@@ -57,6 +57,10 @@ class NIARScene:
     rot: torch.Tensor  # (A, 2, 2) world -> agent frame
     context: torch.Tensor  # (A, d_model)
 
+    def agents(self, index: slice) -> "NIARScene":
+        """The same encoding for a subset of the agents (each keeps the context it pooled from all)."""
+        return NIARScene(self.origin[index], self.rot[index], self.context[index])
+
 
 class NIAR(common.Saved, nn.Module):
     """Transformer encoder with pooling, causal transformer decoder over latent noise."""
@@ -118,7 +122,7 @@ class NIAR(common.Saved, nn.Module):
         # actions (z_t = L^-1 (a_t - mu_t)) cannot feed back into ever larger z
         prev = torch.cat([self.start.expand(n, 1, -1), self.z_embed(3.0 * torch.tanh(z[:, :length - 1] / 3.0))], 1)
         x = prev + self.pos_dec[:length] + cond[:, None]
-        x = self.decoder(x, mask=self.causal[:length, :length], is_causal=True)
+        x = common.run_transformer(self.decoder, x, causal=self.causal[:length, :length])
         out = self.head(x)
         return out[..., :2] / STEP_SCALE, common.cholesky(out[..., 2:])
 

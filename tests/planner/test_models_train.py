@@ -177,8 +177,8 @@ def test_loading_checks_kind_version_and_shapes(tmp_path):
     torch.save(payload, tmp_path / "v99.pt")
     with pytest.raises(ValueError, match="format version 99.*retrain with `twin train nar --out "):
         NAR.load(tmp_path / "v99.pt")
-    # a config that says 32 wide with weights 16 wide: names the parameter and its shape
-    small = NAR(NARConfig(hidden=16))
+    # a config of the default width with weights 8 wide: names the parameter and its shape
+    small = NAR(NARConfig(hidden=8))
     payload = {"kind": "nar", "version": 1, "config": dataclasses.asdict(NARConfig()),
                "state_dict": small.state_dict(), "meta": {}}
     torch.save(payload, tmp_path / "shape.pt")
@@ -209,3 +209,23 @@ def test_covariances_are_positive_definite_and_finite():
     sigma = L @ L.transpose(-1, -2)
     assert torch.isfinite(mu).all() and (torch.linalg.eigvalsh(sigma) > 0).all()
     assert (l11 >= common.MIN_STD_M).all() and (l22 >= common.MIN_STD_M).all()
+
+
+def test_run_transformer_is_the_module_bit_for_bit():
+    # the fused inference path of common.run_transformer against the module, with a padding mask
+    # (a mostly padded row too), with a causal mask and with none; and the module path when training
+    torch.manual_seed(0)
+    stack = common.transformer(32, 2, 2).eval()
+    x = torch.randn(7, 8, 32)
+    pad = torch.zeros(7, 8, dtype=torch.bool)
+    pad[0, :3] = True
+    pad[3, :7] = True
+    causal = torch.triu(torch.full((8, 8), float("-inf")), diagonal=1)
+    with torch.no_grad():
+        for kw in ({"padding": pad}, {"causal": causal}, {}):
+            want = stack(x, mask=kw.get("causal"), src_key_padding_mask=kw.get("padding"), is_causal="causal" in kw)
+            assert torch.equal(common.run_transformer(stack, x, **kw), want)
+    # with gradients the module runs (and gives gradients)
+    out = common.run_transformer(stack.train(), x.requires_grad_(), causal=causal)
+    out.sum().backward()
+    assert x.grad is not None and torch.isfinite(x.grad).all()
