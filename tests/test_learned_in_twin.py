@@ -2,15 +2,16 @@
 every learned preset runs, and MPPI-NAR and MPPI-NIAR reach the goal in the default scenario and
 in UNIV (students003), as `mppi` does in tests/test_planners_in_twin.py.
 
-One episode each, at the scenario's seed (0): not a statistic. In sweeps with the shipped weights
-(commit a756ca2; the scenarios' settings, seeds 0-3), UNIV students003 ended at the goal without a
-centre distance below 0.21 m in 4 of 4 seeds for MPPI-NIAR (closest 0.38-0.50 m) and 3 of 4 for
-MPPI-NAR (seed 3 timed out, closest 0.13 m); plain mppi in 4 of 4 (closest 0.32 m). The default
-scenario: seeds 0 and 1 for both.
+One episode each, at the scenario's seed (0): not a statistic, and single episodes are sensitive:
+a float-rounding change (~3e-6 m) in the NAR rollout turned 5 successes of 6 into 2 on the same
+seeds. Sweeps (`benchmarks/planners_in_twin.py`, the scenarios' settings, 2026-12-16): UNIV
+students003, seeds 0-11, MPPI-NAR with the shipped 8-wide NAR reached the goal 11 times and
+succeeded (no contact) 10 times; seeds 0-5, MPPI-NIAR reached it 6 times and succeeded 5 times.
+The default scenario: 12 of 12 and 6 of 6, all successes.
 
-Skipped, saying why, while the weights are not there. The MPPI-NAR episodes are marked slow: the
-NAR decoder runs 800 plans x 6 agents x 12 steps every 0.1 s control period (benchmarks/
-learned_planners.py), so one 20 s episode takes minutes on 2 shared cores.
+Skipped, saying why, while the weights are not there. Each MPPI-NAR episode takes 5-10 s on this
+machine (the NAR decoder runs 800 plans x 6 agents x 12 steps every 0.1 s control period,
+benchmarks/learned_planners.py).
 """
 
 from __future__ import annotations
@@ -67,11 +68,9 @@ def test_mppi_niar_reaches_the_goal_in_univ():
     _reaches_goal_in_univ("mppi-niar")
 
 
-@pytest.mark.slow
 def test_mppi_nar_reaches_the_goal_in_the_default_scenario():
     _reaches_goal_in_default("mppi-nar")
 
 
-@pytest.mark.slow
 def test_mppi_nar_reaches_the_goal_in_univ():
     _reaches_goal_in_univ("mppi-nar")

@@ -13,8 +13,9 @@ robot plan substituted for one agent): the others respond to it (best response),
 own log-likelihood under the policy comes out too (phi3). The encoder runs once per planning step
 (`encode_scene`); only the decoder runs per sample (`rollout`).
 
-Small on purpose (d_model 32, one encoder layer, LSTM 32): it trains on 2 CPU cores in minutes and
-decodes 800 plans x 6 agents x 12 steps in about 90 ms on one core (`rollout`).
+Small on purpose (d_model 32, one encoder layer, LSTM and pooling 8 wide): it trains on 2 CPU cores
+in about 5 minutes and decodes 800 plans x 6 agents x 12 steps in about 18 ms on one core
+(`rollout`; 57 ms at width 32, whose validation errors were the same).
 
 Shapes: N windows, O observed steps, T horizon, M neighbour slots, A agents in a scene, K plans.
 """
@@ -42,8 +43,10 @@ class NARConfig:
     d_model: int = 32  # encoder width
     heads: int = 2
     encoder_layers: int = 1
-    hidden: int = 32  # LSTM state
-    pool: int = 32  # pooling module width
+    # LSTM state and pooling width: 8 decodes MPPI-NAR's 800 plans 3x faster than 32 with the same
+    # validation error (planner/weights/README.md, "NAR width"); the rollout is most of its plan time
+    hidden: int = 8
+    pool: int = 8
     obs_steps: int = OBS_STEPS
 
 
@@ -270,8 +273,10 @@ class NAR(common.Saved, nn.Module):
         if noise is not None:
             noise = noise.permute(1, 3, 2, 0).contiguous()  # (T, 2, A, K)
         if fixed_mask is not None:
-            fixed_xy = fixed_xy.permute(1, 3, 2, 0)  # (T, 2, A, K)
             fixed = torch.nonzero(fixed_mask).reshape(-1)
+            # (T, 2, F, K) for the F fixed agents, gathered once (from the strided view per step it
+            # cost a quarter of the rollout)
+            fixed_xy = fixed_xy.permute(1, 3, 2, 0)[:, :, fixed].contiguous()
         out = torch.empty(horizon, 2, a_n, k_n, dtype=dtype)
         for t in range(horizon):
             d = state[:, nb_flat].view(4, a_n, m_n, k_n) - state[:, :, None]
@@ -297,7 +302,7 @@ class NAR(common.Saved, nn.Module):
                 torch.addcmul(mu[0], l11, noise[t, 0], out=action[0])
                 torch.addcmul(mu[1], l21, noise[t, 0], out=action[1]).addcmul_(l22, noise[t, 1])
             if fixed_mask is not None:
-                planned = fixed_xy[t][:, fixed] - pos[:, fixed]  # (2, F, K) world
+                planned = fixed_xy[t] - pos[:, fixed]  # (2, F, K) world
                 local = torch.empty_like(planned)
                 to_agent(planned[0], planned[1], cos[fixed], sin[fixed], local)
                 action[:, fixed] = local

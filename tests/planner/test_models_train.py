@@ -177,10 +177,10 @@ def test_loading_checks_kind_version_and_shapes(tmp_path):
     torch.save(payload, tmp_path / "v99.pt")
     with pytest.raises(ValueError, match="format version 99.*retrain with `twin train nar --out "):
         NAR.load(tmp_path / "v99.pt")
-    # a config of the default width with weights 8 wide: names the parameter and its shape
-    small = NAR(NARConfig(hidden=8))
+    # a config of the default width with weights of another width: names the parameter and its shape
+    other = NAR(NARConfig(hidden=NARConfig().hidden * 2))
     payload = {"kind": "nar", "version": 1, "config": dataclasses.asdict(NARConfig()),
-               "state_dict": small.state_dict(), "meta": {}}
+               "state_dict": other.state_dict(), "meta": {}}
     torch.save(payload, tmp_path / "shape.pt")
     with pytest.raises(ValueError, match="do not fit the model: .*wrong shape"):
         NAR.load(tmp_path / "shape.pt")
