@@ -153,7 +153,7 @@ def nar_sizes(core, obs, repeats: int) -> dict[str, float]:
     mask[0] = True
     goals = core.predictor.goals
     runs = {}
-    with torch.random.fork_rng(devices=[]), torch_threads(1):
+    with torch.random.fork_rng(devices=[]), torch_threads(1), torch.no_grad():
         torch.manual_seed(0)
         for hidden, pool in ((32, 32), (16, 16), (8, 8)):
             model = NAR(NARConfig(hidden=hidden, pool=pool)).eval()

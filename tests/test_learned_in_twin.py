@@ -3,8 +3,8 @@ every learned preset runs, and MPPI-NAR and MPPI-NIAR reach the goal in the defa
 in UNIV (students003), as `mppi` does in tests/test_planners_in_twin.py.
 
 One episode each, at the scenario's seed (0): not a statistic, and single episodes are sensitive:
-a float-rounding change (~3e-6 m) in the NAR rollout turned 5 successes of 6 into 2 on the same
-seeds. Sweeps (`benchmarks/planners_in_twin.py`, the scenarios' settings, 2026-12-16): UNIV
+with the earlier 32-wide NAR, a float-rounding change (~3e-6 m) in the NAR rollout turned 5
+successes into 2 on seeds 0-5 of UNIV (7 into 3 on seeds 0-11). Sweeps (`benchmarks/planners_in_twin.py`, the scenarios' settings, 2026-12-16): UNIV
 students003, seeds 0-11, MPPI-NAR with the shipped 8-wide NAR reached the goal 11 times and
 succeeded (no contact) 10 times; seeds 0-5, MPPI-NIAR reached it 6 times and succeeded 5 times.
 The default scenario: 12 of 12 and 6 of 6, all successes.

@@ -126,14 +126,17 @@ def run_transformer(stack: nn.TransformerEncoder, x: torch.Tensor, padding: torc
     masks the module would give it: the same kernel and the same numbers (tested bit for bit),
     without the module's per-call eligibility checks, which cost as much as the kernel for the
     planner's small batches (6 agents x 8 steps, one core: 110 us a layer called directly, 120-460
-    us through the module, varying with the machine's load). Training, gradient-enabled calls and
-    layers the fused kernel does not cover (the module's own conditions) go through the module.
+    us through the module, varying with the machine's load). Training, gradient-enabled calls,
+    autocast, torch's fast path switched off, a stack with a final norm and layers the fused kernel
+    does not cover go through the module. Forward hooks on the layers are not run on the fused path
+    (checking for them costs what this saves; the models register none).
     """
-    if stack.training or torch.is_grad_enabled() or not all(_fused_ok(layer) for layer in stack.layers):
+    if (stack.training or torch.is_grad_enabled() or torch.is_autocast_enabled() or stack.norm is not None
+            or not torch.backends.mha.get_fastpath_enabled() or not all(_fused_ok(layer) for layer in stack.layers)):
         return stack(x, mask=causal, src_key_padding_mask=padding, is_causal=causal is not None)
     pad = None
     if padding is not None:  # as the module's canonical mask: 0 where kept, -inf where padded
-        pad = torch.zeros(padding.shape, dtype=x.dtype).masked_fill_(padding, float("-inf"))
+        pad = torch.zeros(padding.shape, dtype=x.dtype, device=x.device).masked_fill_(padding, float("-inf"))
     for layer in stack.layers:
         attn = layer.self_attn
         mask, mask_type = attn.merge_masks(causal, pad, x)

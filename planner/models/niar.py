@@ -57,10 +57,6 @@ class NIARScene:
     rot: torch.Tensor  # (A, 2, 2) world -> agent frame
     context: torch.Tensor  # (A, d_model)
 
-    def agents(self, index: slice) -> "NIARScene":
-        """The same encoding for a subset of the agents (each keeps the context it pooled from all)."""
-        return NIARScene(self.origin[index], self.rot[index], self.context[index])
-
 
 class NIAR(common.Saved, nn.Module):
     """Transformer encoder with pooling, causal transformer decoder over latent noise."""

@@ -225,6 +225,10 @@ def test_run_transformer_is_the_module_bit_for_bit():
         for kw in ({"padding": pad}, {"causal": causal}, {}):
             want = stack(x, mask=kw.get("causal"), src_key_padding_mask=kw.get("padding"), is_causal="causal" in kw)
             assert torch.equal(common.run_transformer(stack, x, **kw), want)
+        # a stack with a final norm is not what the fused path computes: the module runs it
+        normed = torch.nn.TransformerEncoder(stack.layers[0], 1, norm=torch.nn.LayerNorm(32),
+                                             enable_nested_tensor=False).eval()
+        assert torch.equal(common.run_transformer(normed, x, padding=pad), normed(x, src_key_padding_mask=pad))
     # with gradients the module runs (and gives gradients)
     out = common.run_transformer(stack.train(), x.requires_grad_(), causal=causal)
     out.sum().backward()
