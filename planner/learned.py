@@ -17,7 +17,7 @@ Per batch of K robot plans (`predict`):
 
 | name | people xy (K, T, H, 2) | log_likelihood (K,) (phi3) | xy_unconditioned (phi4) |
 |---|---|---|---|
-| nar | NAR best response: the robot agent follows plan k, the people respond (most likely actions) | NAR density of plan k's steps | NAR rollout of the people alone (no robot) |
+| nar | NAR best response: the robot agent follows plan k, the people respond (most likely actions) | NAR density of plan k's steps | NAR rollout of the people alone (no robot): one more column of the plans' rollout with the robot hidden where that is exact, else a rollout of its own |
 | niar | goal-conditioned NIAR, most likely (z = 0): one forecast for all plans | NIAR density of plan k (see below) | none: the plan does not move the forecast |
 | hybrid | as niar | NAR density of plan k with every person fixed to the NIAR forecast | none |
 
@@ -57,7 +57,7 @@ from planner.api import OccupancyGrid, ParameterError
 from planner.models import common
 from planner.models.data import OBS_STEPS, STEP_S
 from planner.models.goals import compute_human_goals
-from planner.models.nar import NAR, NARScene
+from planner.models.nar import NAR, NARScene, same_without
 from planner.models.niar import NIAR, NIARScene
 from planner.params import check_types, from_kwargs, require
 from planner.predict import PeopleScene, Prediction, clip_goal, register_predictor
@@ -262,9 +262,14 @@ class NARPredictor(_LearnedPredictor):
         self._unconditioned = None
         self._fixed_mask = torch.zeros(1 + scene.count, dtype=torch.bool)
         self._fixed_mask[0] = True
+        # the robot-free forecast as one more column of the plans' rollout where that is exact
+        # (at most 5 people near anyone: the robot takes nobody's neighbour slot)
+        self._fold = scene.count > 0 and same_without(self._scene, self._fixed_mask)
 
     def _robot_free(self) -> torch.Tensor:
-        """(T, H, 2) the people's most likely forecast without the robot (phi4's counterfactual)."""
+        """(T, H, 2) the people's most likely forecast without the robot (phi4's counterfactual), as a
+        rollout of its own: where the robot holds a neighbour slot that a person would give to
+        someone else without it (`same_without` false), which `predict`'s hidden column cannot do."""
         if self._unconditioned is None:
             if self._hist.shape[0] > 1:
                 alone = self.model.encode_scene(self._hist[1:], self._valid[1:])
@@ -280,10 +285,16 @@ class NARPredictor(_LearnedPredictor):
             raise RuntimeError("nar: predict called before begin")
         k, t_len = robot_plans.shape[:2]
         a = scene.count + 1
-        fixed = robot_plans.new_zeros(k, t_len, a, 2)
-        fixed[:, :, 0] = robot_plans[..., :2]
-        xy, ll = self.model.rollout(self._scene, self._goals, k, t_len, None, fixed, self._fixed_mask)
-        return Prediction(xy=xy[:, :, 1:], log_likelihood=ll[:, 0], xy_unconditioned=self._robot_free()[:t_len])
+        columns = k + 1 if self._fold else k
+        fixed = robot_plans.new_zeros(columns, t_len, a, 2)
+        fixed[:k, :, 0] = robot_plans[..., :2]
+        if not self._fold:
+            xy, ll = self.model.rollout(self._scene, self._goals, k, t_len, None, fixed, self._fixed_mask)
+            return Prediction(xy=xy[:, :, 1:], log_likelihood=ll[:, 0], xy_unconditioned=self._robot_free()[:t_len])
+        fixed[k, :, 0] = robot_plans[0, :, :2]  # the robot is hidden in the last column: any path will do
+        xy, ll = self.model.rollout(self._scene, self._goals, columns, t_len, None, fixed, self._fixed_mask,
+                                    alone=self._fixed_mask)
+        return Prediction(xy=xy[:k, :, 1:], log_likelihood=ll[:k, 0], xy_unconditioned=xy[k, :, 1:])
 
     @torch.no_grad()
     def joint_mode(self, steps: int) -> torch.Tensor:

@@ -63,6 +63,20 @@ class NARScene:
     step: torch.Tensor  # (A, 2) last observed displacement (m per step)
 
 
+def same_without(scene: NARScene, alone: torch.Tensor) -> bool:
+    """Whether each agent not in `alone` (A,) bool has, among its neighbours in `scene` less the
+    `alone` ones, exactly the neighbours it would have in a scene without them (the nearest 5 within
+    5 m of the others). Then `NAR.rollout(..., alone=alone)`'s last column is the others' rollout
+    alone. It fails only where someone's 5 slots were full and an `alone` agent took one of them."""
+    keep = ~alone
+    a_n = int(keep.sum())
+    index, mask = common.nearest_neighbours(scene.origin[keep], MAX_NEIGHBOURS, NEIGHBOUR_RADIUS_M)
+    without = torch.zeros(a_n, a_n, dtype=torch.int32).scatter_add_(1, index, mask.int()) > 0
+    a_all = scene.origin.shape[0]
+    joint = torch.zeros(a_all, a_all, dtype=torch.int32).scatter_add_(1, scene.nb_index, scene.nb_mask.int()) > 0
+    return bool(torch.equal(joint[keep][:, keep], without))
+
+
 class NAR(common.Saved, nn.Module):
     """Transformer encoder, pooled LSTM decoder, full-covariance Gaussian head (see module docstring)."""
 
@@ -200,7 +214,8 @@ class NAR(common.Saved, nn.Module):
     @torch.no_grad()
     def rollout(self, scene: NARScene, goals: torch.Tensor, batch: int, horizon: int,
                 noise: torch.Tensor | None = None, fixed_xy: torch.Tensor | None = None,
-                fixed_mask: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                fixed_mask: torch.Tensor | None = None, alone: torch.Tensor | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
         """Roll the policy over the joint state of all agents, `batch` times in parallel (inference only).
 
         goals (A, 2) world. noise (K, T, A, 2) standard normal draws (sampled actions
@@ -209,6 +224,12 @@ class NAR(common.Saved, nn.Module):
         substituted for its agent): those agents follow them and the others respond.
         Returns xy (K, T, A, 2) world and the log-likelihood (K, A) of each agent's realised actions
         summed over the horizon (for fixed agents: of their plans, phi3).
+        alone (A,) bool or None: in the last of the `batch` samples these agents are hidden from
+        everyone's pooling, so there the others are rolled out as if they were not in the scene
+        (MPPI-NAR's robot-free forecast for phi4 as one more column of its 800-plan rollout, instead
+        of a batch-1 rollout of its own, which cost 3 ms of per-call overhead). That equals
+        `rollout` of a scene encoded without them only where each agent's neighbours without them
+        are the ones it would have had (`same_without`); the encoder sees only each agent's own history.
 
         The same function as calling `step` for every agent and step (tests/planner/test_nar_rollout.py
         keeps that reference and checks the two agree to float rounding), arranged for speed, since
@@ -254,6 +275,14 @@ class NAR(common.Saved, nn.Module):
         nb_flat = torch.where(scene.nb_mask, scene.nb_index, scene.nb_index[:, :1]).reshape(-1)
         all_have = bool(scene.nb_mask.all())
         has_nb = scene.nb_mask.any(1).to(dtype)[:, None]  # (A, 1)
+        if alone is not None:
+            # last column: a slot holding a hidden agent repeats one of the agent's visible
+            # neighbours instead (a duplicate does not change the max); none visible pools to 0
+            hidden = alone[nb_flat.view(a_n, m_n)]  # (A, M)
+            visible = scene.nb_mask & ~alone[scene.nb_index]
+            has_visible = visible.any(1).to(dtype)  # (A,)
+            slots = torch.arange(m_n).expand(a_n, m_n)
+            substitute = torch.where(hidden, (~hidden).to(torch.int8).argmax(1, keepdim=True), slots)
 
         state = torch.empty(4, a_n, k_n, dtype=dtype)  # planes x, y, step x, step y (world)
         state[:2] = scene.origin.t()[:, :, None]
@@ -283,10 +312,15 @@ class NAR(common.Saved, nn.Module):
             to_agent(d[0], d[1], cos3, sin3, rel[0:2])
             to_agent(d[2], d[3], cos3, sin3, rel[2:4])
             z = torch.mm(w2, torch.mm(w1, rel.view(5, -1)).relu_()).view(pool, a_n, m_n, k_n)
+            if alone is not None:
+                last = z[..., -1]  # (P, A, M)
+                last.copy_(torch.gather(last, 2, substitute.expand(pool, a_n, m_n)))
             torch.amax(z, 2, out=pooled)
             pooled += b2
             if not all_have:
                 pooled *= has_nb
+            if alone is not None:
+                pooled[..., -1] *= has_visible
             to_agent(step[0], step[1], cos, sin, ego)
             to_agent(goal_x - pos[0], goal_y - pos[1], cos, sin, goal_rel)
             gates = torch.mm(w_in, x2)  # (4H, A K)

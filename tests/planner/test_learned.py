@@ -23,7 +23,7 @@ from planner.api import ParameterError, make
 from planner.builtin import PRESETS, merge
 from planner.gcbc import displacement_to_command
 from planner.models.goals import compute_human_goals
-from planner.models.nar import NAR
+from planner.models.nar import NAR, same_without
 from planner.models.niar import NIAR
 from planner.predict import Prediction, build_scene, make_predictor, register_predictor, select_people
 from tests.planner.toyworld import CONTEXT, LIMITS, Walker, drive, make_obs, wall_grid
@@ -104,6 +104,27 @@ def test_nar_best_response_moves_near_people_and_not_far_ones(weights):
     assert far.max() == 0.0  # exactly unaffected
     # and the far person's forecast is its robot-free forecast
     torch.testing.assert_close(out.xy[0, :, 1], out.xy_unconditioned[:, 1])
+
+
+CROWD = [Walker((1.0 + 0.6 * (i % 4), -0.9 + 0.6 * (i // 4)), (-0.3, 0.0)) for i in range(7)]
+
+
+@pytest.mark.parametrize("walkers,index", [(WALKERS, None), (CROWD, list(range(7)))])
+def test_nar_robot_free_forecast_is_the_people_rolled_out_alone(walkers, index, weights):
+    # 3 people: the forecast is a column of the plans' rollout with the robot hidden; 7 people near
+    # each other: the robot holds a neighbour slot that a person gets without it, so it is a
+    # rollout of its own; both are the people's rollout encoded without the robot
+    scene = _scene(walkers, index=index)
+    p = make_predictor("nar", 0.4, 12, **predictor_params("nar", weights))
+    p.begin(scene)
+    hist, valid = learned.joint_history(scene)
+    robot = torch.arange(hist.shape[0]) == 0
+    assert same_without(p.model.encode_scene(hist, valid), robot) == (index is None)
+    out = p.predict(scene, _plans(4))
+    with torch.no_grad():
+        alone, _ = p.model.rollout(p.model.encode_scene(hist[1:], valid[1:]), p.goals[1:], 1, 12)
+    torch.testing.assert_close(out.xy_unconditioned, alone[0], atol=1e-5, rtol=0)
+    assert (out.xy[0] - out.xy_unconditioned).abs().max() > 1e-4  # the robot does move them
 
 
 def test_hybrid_people_are_the_niar_forecast(weights):

@@ -7,7 +7,7 @@ import torch
 
 from planner.learned import default_weights
 from planner.models import common
-from planner.models.nar import NAR
+from planner.models.nar import NAR, same_without
 
 
 def reference_rollout(model: NAR, scene, goals, batch, horizon, noise=None, fixed_xy=None, fixed_mask=None):
@@ -72,3 +72,49 @@ def test_rollout_equals_the_step_by_step_policy(agents: int, spread: float) -> N
                 torch.testing.assert_close(ll, want_ll, atol=1e-3, rtol=1e-5)
                 if fixed_mask is not None and args[2] is not None:
                     torch.testing.assert_close(xy[:, :, 0], fixed[:, :, 0], atol=2e-5, rtol=0)  # the robot follows its plan
+
+
+def _crowd(positions: list[tuple[float, float]]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Histories of agents walking +x at 0.4 m per step, ending at `positions`."""
+    now = torch.tensor(positions)
+    hist = now[:, None] + torch.arange(-7, 1, dtype=torch.float32)[None, :, None] * torch.tensor([0.4, 0.0])
+    return hist, torch.ones(len(positions), 8, dtype=torch.bool)
+
+
+def test_same_without_fails_only_where_a_hidden_agent_took_a_full_slot() -> None:
+    model = _models()[0]
+    alone = lambda n: torch.arange(n) == 0  # noqa: E731 - hide agent 0
+    # agent 0 and 5 people within 5 m of each other: without agent 0 each person keeps the other 4
+    hist, valid = _crowd([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (0.0, 1.0), (1.0, 1.0), (2.0, 1.0)])
+    assert same_without(model.encode_scene(hist, valid), alone(6))
+    # 6 people: agent 0 (the nearest to everyone) fills a slot that a 5th person takes without it
+    hist, valid = _crowd([(1.0, 0.5), (0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (0.0, 1.0), (1.0, 1.0), (2.0, 1.0)])
+    assert not same_without(model.encode_scene(hist, valid), alone(7))
+    # the same 6 people with agent 0 far away: nobody's slots change
+    hist, valid = _crowd([(30.0, 0.0), (0.0, 0.0), (1.0, 0.0), (2.0, 0.0), (0.0, 1.0), (1.0, 1.0), (2.0, 1.0)])
+    assert same_without(model.encode_scene(hist, valid), alone(7))
+
+
+@pytest.mark.parametrize("agents,spread", [(6, 1.0), (4, 6.0), (3, 0.5)])
+def test_the_alone_column_is_the_rollout_of_the_others_alone(agents: int, spread: float) -> None:
+    g = torch.Generator().manual_seed(10 + agents)
+    hist = torch.cumsum(torch.randn(agents, 8, 2, generator=g) * 0.3, 1)
+    hist = hist + torch.randn(agents, 1, 2, generator=g) * spread
+    valid = torch.ones(agents, 8, dtype=torch.bool)
+    k, t = 5, 12
+    fixed = hist[None, None, :, -1] + torch.randn(k, t, agents, 2, generator=g).cumsum(1) * 0.1
+    hidden = torch.zeros(agents, dtype=torch.bool)
+    hidden[0] = True
+    goals = hist[:, -1] + torch.tensor([4.0, -1.0])
+    for model in _models():
+        with torch.no_grad():
+            scene = model.encode_scene(hist, valid)
+            assert same_without(scene, hidden)
+            xy, ll = model.rollout(scene, goals, k, t, None, fixed, hidden, alone=hidden)
+            plain, plain_ll = model.rollout(scene, goals, k, t, None, fixed, hidden)
+            # the first columns are untouched, bit for bit
+            assert torch.equal(xy[:-1], plain[:-1]) and torch.equal(ll[:-1], plain_ll[:-1])
+            without, _ = model.rollout(model.encode_scene(hist[1:], valid[1:]), goals[1:], 1, t)
+            torch.testing.assert_close(xy[-1, :, 1:], without[0], atol=2e-5, rtol=0)
+            if agents > 2:  # and the robot's presence did move them in the other columns
+                assert (plain[-1, :, 1:] - without[0]).abs().max() > 1e-4
