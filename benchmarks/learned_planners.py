@@ -155,7 +155,7 @@ def nar_sizes(core, obs, repeats: int) -> dict[str, float]:
     runs = {}
     with torch.random.fork_rng(devices=[]), torch_threads(1), torch.no_grad():
         torch.manual_seed(0)
-        for hidden, pool in ((32, 32), (16, 16), (8, 8)):
+        for hidden, pool in ((32, 32), (16, 16), (8, 8), (4, 4)):
             model = NAR(NARConfig(hidden=hidden, pool=pool)).eval()
             runs[f"hidden {hidden} pool {pool}"] = (model, model.encode_scene(scene_hist, scene_valid))
         times: dict[str, list[float]] = {name: [] for name in runs}
