@@ -274,7 +274,7 @@ class SamplingCore:
         self.generator = self.local.generator  # the episode's one stream: goals and samples
         self.std = torch.tensor([params.noise_v_mps, params.noise_w_radps], dtype=DTYPE)
         s = params.substeps
-        self._frac = (torch.arange(1, s + 1, dtype=DTYPE) / s).view(1, 1, s, 1)  # (1, 1, S, 1)
+        self._frac = (torch.arange(1, s + 1, dtype=DTYPE) / s).tolist()  # the S substep fractions
         self._shared_people = not self.predictor.conditioned  # one forecast for all plans
         self.reach_m = self.limits.v_max_mps * params.horizon_steps * params.step_s
         self.shift_steps = self.control_period_s / params.step_s
@@ -358,7 +358,10 @@ class SamplingCore:
             return robot
         k, t_len = robot.shape[:2]
         prev = torch.cat([problem.start[:2].expand(k, 1, 2), robot[:, :-1]], dim=1)
-        return torch.lerp(prev.unsqueeze(2), robot.unsqueeze(2), self._frac).reshape(k, t_len * s, 2)
+        # one lerp per substep with a scalar weight, then interleaved: the same numbers as one lerp
+        # with a broadcast (1, 1, S, 1) weight, which took 3x as long (440 against 140 us, 800 x 12 x 2)
+        points = torch.cat([torch.lerp(prev, robot, w).unsqueeze(2) for w in self._frac], dim=2)
+        return points.reshape(k, t_len * s, 2)
 
     # ---- results ----
 

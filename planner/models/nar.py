@@ -306,9 +306,15 @@ class NAR(common.Saved, nn.Module):
             # (T, 2, F, K) for the F fixed agents, gathered once (from the strided view per step it
             # cost a quarter of the rollout)
             fixed_xy = fixed_xy.permute(1, 3, 2, 0)[:, :, fixed].contiguous()
+            cos_f, sin_f = cos[fixed], sin[fixed]
+            local = torch.empty(2, fixed.shape[0], k_n, dtype=dtype)
         out = torch.empty(horizon, 2, a_n, k_n, dtype=dtype)
+        # index_select, not advanced indexing: the same copy, 7x faster here (11 against 79 us; the
+        # rollout 13.6 against 14.7 ms)
+        gathered = torch.empty(4, a_n * m_n, k_n, dtype=dtype)
         for t in range(horizon):
-            d = state[:, nb_flat].view(4, a_n, m_n, k_n) - state[:, :, None]
+            torch.index_select(state, 1, nb_flat, out=gathered)
+            d = gathered.view(4, a_n, m_n, k_n) - state[:, :, None]
             to_agent(d[0], d[1], cos3, sin3, rel[0:2])
             to_agent(d[2], d[3], cos3, sin3, rel[2:4])
             z = torch.mm(w2, torch.mm(w1, rel.view(5, -1)).relu_()).view(pool, a_n, m_n, k_n)
@@ -336,10 +342,9 @@ class NAR(common.Saved, nn.Module):
                 torch.addcmul(mu[0], l11, noise[t, 0], out=action[0])
                 torch.addcmul(mu[1], l21, noise[t, 0], out=action[1]).addcmul_(l22, noise[t, 1])
             if fixed_mask is not None:
-                planned = fixed_xy[t] - pos[:, fixed]  # (2, F, K) world
-                local = torch.empty_like(planned)
-                to_agent(planned[0], planned[1], cos[fixed], sin[fixed], local)
-                action[:, fixed] = local
+                planned = fixed_xy[t] - torch.index_select(pos, 1, fixed)  # (2, F, K) world
+                to_agent(planned[0], planned[1], cos_f, sin_f, local)
+                action.index_copy_(1, fixed, local)
             # log N(action; mu, L L^T), L^-1 by forward substitution (common.gaussian_log_prob)
             e = action - mu
             w1e = e[0] / l11
