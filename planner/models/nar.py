@@ -305,7 +305,7 @@ class NAR(common.Saved, nn.Module):
             fixed = torch.nonzero(fixed_mask).reshape(-1)
             # (T, 2, F, K) for the F fixed agents, gathered once (from the strided view per step it
             # cost a quarter of the rollout)
-            fixed_xy = fixed_xy.permute(1, 3, 2, 0)[:, :, fixed].contiguous()
+            fixed_xy = torch.index_select(fixed_xy.permute(1, 3, 2, 0), 2, fixed)
             cos_f, sin_f = cos[fixed], sin[fixed]
             local = torch.empty(2, fixed.shape[0], k_n, dtype=dtype)
         out = torch.empty(horizon, 2, a_n, k_n, dtype=dtype)
