@@ -284,19 +284,25 @@ class NAR(common.Saved, nn.Module):
             slots = torch.arange(m_n).expand(a_n, m_n)
             substitute = torch.where(hidden, (~hidden).to(torch.int8).argmax(1, keepdim=True), slots)
 
-        state = torch.empty(4, a_n, k_n, dtype=dtype)  # planes x, y, step x, step y (world)
+        # planes x, y, step x, step y, goal x, goal y (world; the goal relative to the agent), so that
+        # the rotations below take two vectors per call: (position, step) of the neighbours, (step,
+        # goal) of the agent
+        state = torch.empty(6, a_n, k_n, dtype=dtype)
         state[:2] = scene.origin.t()[:, :, None]
-        state[2:] = scene.step.t()[:, :, None]
-        pos, step = state[:2], state[2:]
+        state[2:4] = scene.step.t()[:, :, None]
+        pos, step, goal_rel_world, kin = state[:2], state[2:4], state[4:6], state[:4]
+        own = state[2:6].view(2, 2, a_n, k_n).transpose(0, 1)  # (x | y, step | goal, A, K)
         x = torch.empty(4 + pool + hid + 1, a_n, k_n, dtype=dtype)
-        ego, goal_rel, pooled, h = x[0:2], x[2:4], x[4:4 + pool], x[4 + pool:4 + pool + hid]
+        pooled, h = x[4:4 + pool], x[4 + pool:4 + pool + hid]
+        own_local = x[0:4].view(2, 2, a_n, k_n).transpose(0, 1)  # rows ego step (2), goal (2)
         h.copy_(scene.h.t()[:, :, None])
         x[-1] = 1.0
         x2 = x.view(-1, n)
         rel = torch.empty(5, a_n, m_n, k_n, dtype=dtype)
         rel[4] = 1.0
+        rel_pair = rel[0:4].view(2, 2, a_n, m_n, k_n).transpose(0, 1)  # (x | y, position | step, ...)
         c = scene.c.t()[:, :, None].expand(hid, a_n, k_n).reshape(hid, n)
-        goal_x, goal_y = goals[:, 0, None], goals[:, 1, None]  # (A, 1)
+        goal_xy = goals.t()[:, :, None]  # (2, A, 1)
         ll = torch.zeros(a_n, k_n, dtype=dtype)
         action = torch.empty(2, a_n, k_n, dtype=dtype)
         if noise is not None:
@@ -313,10 +319,9 @@ class NAR(common.Saved, nn.Module):
         # rollout 13.6 against 14.7 ms)
         gathered = torch.empty(4, a_n * m_n, k_n, dtype=dtype)
         for t in range(horizon):
-            torch.index_select(state, 1, nb_flat, out=gathered)
-            d = gathered.view(4, a_n, m_n, k_n) - state[:, :, None]
-            to_agent(d[0], d[1], cos3, sin3, rel[0:2])
-            to_agent(d[2], d[3], cos3, sin3, rel[2:4])
+            torch.index_select(kin, 1, nb_flat, out=gathered)
+            d = (gathered.view(4, a_n, m_n, k_n) - kin[:, :, None]).view(2, 2, a_n, m_n, k_n).transpose(0, 1)
+            to_agent(d[0], d[1], cos3, sin3, rel_pair)
             z = torch.mm(w2, torch.mm(w1, rel.view(5, -1)).relu_()).view(pool, a_n, m_n, k_n)
             if alone is not None:
                 last = z[..., -1]  # (P, A, M)
@@ -327,15 +332,15 @@ class NAR(common.Saved, nn.Module):
                 pooled *= has_nb
             if alone is not None:
                 pooled[..., -1] *= has_visible
-            to_agent(step[0], step[1], cos, sin, ego)
-            to_agent(goal_x - pos[0], goal_y - pos[1], cos, sin, goal_rel)
+            torch.sub(goal_xy, pos, out=goal_rel_world)
+            to_agent(own[0], own[1], cos, sin, own_local)
             gates = torch.mm(w_in, x2)  # (4H, A K)
             sig = torch.sigmoid(gates[:3 * hid])
             c = torch.addcmul(sig[:hid] * torch.tanh(gates[3 * hid:]), sig[hid:2 * hid], c)
             torch.mul(sig[2 * hid:], torch.tanh(c), out=h.view(hid, n))
             raw = torch.addmm(b_head, w_head, h.view(hid, n)).view(5, a_n, k_n)
             mu = raw[:2] * (1.0 / STEP_SCALE)  # agent frame
-            l11, l21, l22 = common.cholesky(raw[2:].movedim(0, -1))
+            l11, l21, l22 = common.cholesky(raw[2:], dim=0)
             if noise is None:
                 action.copy_(mu)
             else:
