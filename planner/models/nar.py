@@ -14,8 +14,8 @@ own log-likelihood under the policy comes out too (phi3). The encoder runs once 
 (`encode_scene`); only the decoder runs per sample (`rollout`).
 
 Small on purpose (d_model 32, one encoder layer, LSTM and pooling 8 wide): it trains on 2 CPU cores
-in about 5 minutes and decodes 800 plans x 6 agents x 12 steps in about 18 ms on one core
-(`rollout`; 57 ms at width 32, whose validation errors were the same).
+in about 5 minutes and decodes 800 plans x 6 agents x 12 steps in about 13 ms on one core
+(`rollout`; 45-57 ms at width 32, whose validation errors were the same).
 
 Shapes: N windows, O observed steps, T horizon, M neighbour slots, A agents in a scene, K plans.
 """
