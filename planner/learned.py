@@ -262,8 +262,8 @@ class NARPredictor(_LearnedPredictor):
         self._unconditioned = None
         self._fixed_mask = torch.zeros(1 + scene.count, dtype=torch.bool)
         self._fixed_mask[0] = True
-        # the robot-free forecast as one more column of the plans' rollout where that is exact
-        # (at most 5 people near anyone: the robot takes nobody's neighbour slot)
+        # the robot-free forecast as one more column of the plans' rollout where that is exact:
+        # no neighbour slot the robot holds would go to another person without it (same_without)
         self._fold = scene.count > 0 and same_without(self._scene, self._fixed_mask)
 
     def _robot_free(self) -> torch.Tensor:
@@ -291,10 +291,13 @@ class NARPredictor(_LearnedPredictor):
         if not self._fold:
             xy, ll = self.model.rollout(self._scene, self._goals, k, t_len, None, fixed, self._fixed_mask)
             return Prediction(xy=xy[:, :, 1:], log_likelihood=ll[:, 0], xy_unconditioned=self._robot_free()[:t_len])
-        fixed[k, :, 0] = robot_plans[0, :, :2]  # the robot is hidden in the last column: any path will do
+        # the last column's robot path (zeros) does not matter: nobody sees the robot there
         xy, ll = self.model.rollout(self._scene, self._goals, columns, t_len, None, fixed, self._fixed_mask,
                                     alone=self._fixed_mask)
-        return Prediction(xy=xy[:k, :, 1:], log_likelihood=ll[:k, 0], xy_unconditioned=xy[k, :, 1:])
+        if self._unconditioned is None or self._unconditioned.shape[0] < t_len:
+            # the first call's, so that phi4 has one baseline per planning step (CEM calls 3 times)
+            self._unconditioned = xy[k, :, 1:]
+        return Prediction(xy=xy[:k, :, 1:], log_likelihood=ll[:k, 0], xy_unconditioned=self._unconditioned[:t_len])
 
     @torch.no_grad()
     def joint_mode(self, steps: int) -> torch.Tensor:

@@ -64,16 +64,15 @@ def last_step(hist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     return torch.where((valid[:, -1] & valid[:, -2])[:, None], d, torch.zeros_like(d))
 
 
-def cholesky(raw: torch.Tensor, dim: int = -1) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Lower-triangular factor L = [[l11, 0], [l21, l22]] of a 2x2 covariance from raw outputs, the
-    three of them (l11, l22, l21 before scaling) along `dim`: (..., 3), or (3, ...) planes with dim 0.
+def cholesky(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Lower-triangular factor L = [[l11, 0], [l21, l22]] of a 2x2 covariance from (..., 3) raw outputs.
 
     Diagonals are softplus + MIN_STD_M, so Sigma = L L^T is positive definite by construction.
     Returned in metres per step.
     """
-    diagonal = nn.functional.softplus(raw.narrow(dim, 0, 2)) / STEP_SCALE + MIN_STD_M  # both in one pass
-    l11, l22 = diagonal.unbind(dim)
-    l21 = raw.select(dim, 2) / STEP_SCALE
+    l11 = nn.functional.softplus(raw[..., 0]) / STEP_SCALE + MIN_STD_M
+    l22 = nn.functional.softplus(raw[..., 1]) / STEP_SCALE + MIN_STD_M
+    l21 = raw[..., 2] / STEP_SCALE
     return l11, l21, l22
 
 

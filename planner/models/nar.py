@@ -276,6 +276,8 @@ class NAR(common.Saved, nn.Module):
         all_have = bool(scene.nb_mask.all())
         has_nb = scene.nb_mask.any(1).to(dtype)[:, None]  # (A, 1)
         if alone is not None:
+            if alone.dtype != torch.bool or alone.shape != (a_n,):
+                raise TypeError(f"alone must be an ({a_n},) bool mask, got {alone.dtype} {tuple(alone.shape)}")
             # last column: a slot holding a hidden agent repeats one of the agent's visible
             # neighbours instead (a duplicate does not change the max); none visible pools to 0
             hidden = alone[nb_flat.view(a_n, m_n)]  # (A, M)
@@ -340,7 +342,9 @@ class NAR(common.Saved, nn.Module):
             torch.mul(sig[2 * hid:], torch.tanh(c), out=h.view(hid, n))
             raw = torch.addmm(b_head, w_head, h.view(hid, n)).view(5, a_n, k_n)
             mu = raw[:2] * (1.0 / STEP_SCALE)  # agent frame
-            l11, l21, l22 = common.cholesky(raw[2:], dim=0)
+            # per diagonal, not one softplus over both planes: that moves elements between the
+            # kernel's vector loop and its scalar tail, which round differently
+            l11, l21, l22 = common.cholesky(raw[2:].movedim(0, -1))
             if noise is None:
                 action.copy_(mu)
             else:

@@ -118,3 +118,11 @@ def test_the_alone_column_is_the_rollout_of_the_others_alone(agents: int, spread
             torch.testing.assert_close(xy[-1, :, 1:], without[0], atol=2e-5, rtol=0)
             if agents > 2:  # and the robot's presence did move them in the other columns
                 assert (plain[-1, :, 1:] - without[0]).abs().max() > 1e-4
+
+
+def test_alone_must_be_a_bool_mask() -> None:
+    model = _models()[0]
+    hist, valid = _crowd([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)])
+    scene = model.encode_scene(hist, valid)
+    with pytest.raises(TypeError, match="alone must be an \\(3,\\) bool mask"):
+        model.rollout(scene, hist[:, -1], 2, 3, alone=torch.tensor([0]))
