@@ -99,6 +99,16 @@ def test_a_small_bench_writes_one_row_per_episode_and_resumes(tmp_path: Path, ca
     assert runner.read_rows(out / "results.jsonl") == rows
 
 
+def test_split_tune_runs_the_tuning_windows(tmp_path: Path, capsys) -> None:
+    d = require_data_dir()
+    out = tmp_path / "bench"
+    argv = ["bench", "constant", "--split", "tune", "--windows", "1", "--reps", "1", "--workers", "1"]
+    assert cli.main([*argv, "--no-progress", "--data-dir", str(d), "--out", str(out)]) == 0
+    (row,) = runner.read_rows(out / "results.jsonl")
+    assert row["split"] == "tune" and row["file"] in windows.TUNE_FILES
+    assert "1 episodes (1 tune windows x 1 reps x 1 planners)" in capsys.readouterr().err
+
+
 def test_ctrl_c_stops_cleanly_keeping_every_finished_row(tmp_path: Path) -> None:
     import os
     import signal

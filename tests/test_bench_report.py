@@ -13,9 +13,12 @@ from twin import cli
 from twin.bench import paper
 
 
-def _row(planner: str, i: int, success: bool, coll: bool, ratio: float) -> dict:
+def _row(
+    planner: str, i: int, success: bool, coll: bool, ratio: float, file: str = "univ/test/students001.txt"
+) -> dict:
     return {
-        "planner": planner, "params_sha256": "0" * 64, "params": {}, "status": "ok", "window": i, "rep": 0,
+        "file": file, "planner": planner, "params_sha256": "0" * 64, "params": {}, "status": "ok", "window": i,
+        "rep": 0,
         "success": success, "success_03": success, "coll21_instants": coll, "coll31_instants": coll,
         "coll21_steps": coll, "coll31_steps": coll, "timeout": not success and not coll, "fb": ratio > 1.25,
         "person_contact": False, "path_ratio": ratio, "time_to_goal_05_s": 20.0 + i if success else None,
@@ -43,6 +46,20 @@ def test_the_report_is_table_1_beside_the_paper(tmp_path: Path, capsys) -> None:
     for name in ("rates.png", "distributions.png", "plan_times.png"):
         image = np.asarray(Image.open(tmp_path / "report" / name).convert("RGB"))
         assert image.shape[0] > 200 and image.shape[1] > 300 and image.std() > 10  # drawn, not blank
+
+
+def test_tune_rows_are_labelled_and_have_no_paper_row(tmp_path: Path) -> None:
+    # the paper ran the test windows only: its row goes under test rows, never under tuning rows
+    rows = [_row("mppi-nar", i, True, False, 1.0) for i in range(3)]
+    rows += [_row("mppi-nar", i, i < 1, False, 1.0, file="zara1/test/crowds_zara01.txt") for i in range(2)]
+    results = tmp_path / "results.jsonl"
+    results.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert cli.main(["bench", "report", str(results), "--out", str(tmp_path / "report")]) == 0
+    lines = [line for line in (tmp_path / "report" / "table.md").read_text().splitlines() if line.startswith("| ")]
+    assert [line.split(" | ")[0] for line in lines[1:]] == ["| mppi-nar", "| *paper*", "| mppi-nar (tune windows)"]
+    assert "| 50.0 [" in lines[3] and lines[3].endswith("| 2 |")  # 1 of 2 succeeded, 2 episodes
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert sorted((e["split"], e["ran"]) for e in summary.values()) == [("test", 3), ("tune", 2)]
 
 
 def test_a_missing_or_empty_results_file_exits_2(tmp_path: Path, capsys) -> None:

@@ -12,12 +12,16 @@ import pytest
 
 from tests.helpers import require_data_dir, write_people
 from twin.bench.windows import (
+    SPLITS,
+    TUNE_FILES,
     UNIV_TEST_FILES,
     WINDOWS_VERSION,
     Window,
     canonical_text,
     digest,
     file_windows,
+    split_of,
+    split_windows,
     univ_windows,
 )
 from twin.people import DatasetError
@@ -85,3 +89,29 @@ def test_univ_412_windows_pinned():
     # A different list needs a new WINDOWS_VERSION (results made on the old one must not mix).
     assert WINDOWS_VERSION == 1
     assert digest(windows) == "ee521dcb1b719c5318726683f85d7e9af67796cb64cb94a67bf5bb91e75f68a6"
+
+
+def test_the_tune_split_is_other_recordings_pinned():
+    # The same protocol on ZARA and uni_examples, never a test recording; 1 candidate suffices there.
+    data = require_data_dir()
+    windows = split_windows(data, "tune")
+    assert not set(TUNE_FILES) & set(UNIV_TEST_FILES)
+    assert Counter(w.file for w in windows) == {
+        "zara1/test/crowds_zara01.txt": 28,
+        "zara2/test/crowds_zara02.txt": 32,
+        "univ/train/crowds_zara03_train.txt": 32,
+        "univ/val/crowds_zara03_val.txt": 4,
+    }  # uni_examples: nobody stays the 57 steps and walks 8 m
+    assert sum(len(w.candidates) for w in windows) == 129
+    # with the test's rule of 2 candidates ZARA would keep 26 windows
+    assert sum(len(file_windows(data, f)) for f in TUNE_FILES) == 26
+    assert all(len(w.candidates) >= SPLITS["tune"].min_candidates == 1 for w in windows)
+    assert digest(windows) == "a8fcbfcce4ca5ff5229582034aed176feaafb2f2e384ce0e68830f755ca158fc"
+    assert split_windows(data, "test") == univ_windows(data)
+
+
+def test_every_window_file_has_one_split():
+    assert {split_of(f) for f in UNIV_TEST_FILES} == {"test"}
+    assert {split_of(f) for f in TUNE_FILES} == {"tune"}
+    with pytest.raises(ValueError, match="in no bench split"):
+        split_of("eth/test/biwi_eth.txt")

@@ -4,6 +4,7 @@
     planners:
       - name: mppi
       - {name: mppi, params: {samples: 200}}
+    split: test       # optional: test (the paper's 412 windows) or tune
     reps: 10          # optional, like the command's flags; a flag given on the command line wins
     windows: all      # or a whole number: a seeded subset
     seed: 0
@@ -55,6 +56,9 @@ class BenchFile(_Model):
 
     version: Literal[1] = Field(description="schema version of this file")
     planners: tuple[PlannerEntry, ...] = Field(min_length=1)
+    split: Literal["test", "tune"] = Field(
+        "test", description="the paper's UNIV test windows, or the tuning windows (twin.bench.windows.SPLITS)"
+    )
     reps: int = Field(10, ge=1, le=1000, description="repetitions: seeded picks of the replaced person")
     windows: int | str = Field("all", description="all, or a seeded subset of this many windows")
     seed: int = Field(0, ge=0, lt=2**63)

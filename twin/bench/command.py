@@ -1,7 +1,11 @@
 """`twin bench`: the paper's UNIV benchmark for one or more planners, resumable, on every core or on Ray.
 
-    twin bench [PLANNER ... | --file BENCH.yaml] [--reps 10] [--windows N|all] [--seed S] [--workers N]
-               [--ray ADDRESS|auto] [--out DIR] [--tangible] [--data-dir DIR] [--no-progress] [--schema]
+    twin bench [PLANNER ... | --file BENCH.yaml] [--split test|tune] [--reps 10] [--windows N|all] [--seed S]
+               [--workers N] [--ray ADDRESS|auto] [--out DIR] [--tangible] [--data-dir DIR] [--no-progress]
+               [--schema]
+
+`--split tune` runs the same protocol on the recordings planners may be tuned on (ZARA, uni_examples;
+`twin.bench.windows.SPLITS`), never on the paper's test windows.
 
 Rows go to DIR/results.jsonl (default renders/bench), one per episode; rerunning the same command
 resumes, running only the episodes without a row. Exit status 0 when every episode has its row,
@@ -45,6 +49,12 @@ def add_parser(sub: Any) -> None:
         help="a bench file: planners with parameters, and defaults for the flags below",
     )
     p.add_argument("--schema", action="store_true", help="print the JSON Schema of bench files and exit")
+    p.add_argument(
+        "--split",
+        choices=("test", "tune"),
+        default=None,
+        help="the paper's 412 UNIV test windows, or the tuning windows (ZARA, uni_examples) [test]",
+    )
     p.add_argument("--reps", type=int, default=None, help="repetitions: seeded picks of the replaced person [10]")
     p.add_argument("--windows", default=None, metavar="N|all", help="a seeded subset of N windows (quick looks) [all]")
     p.add_argument("--seed", type=int, default=None, help="seeds the picks, the subset and every episode [0]")
@@ -85,7 +95,7 @@ def _settings(args: argparse.Namespace) -> None:
         if unknown:
             raise ValueError(f"unknown planner {', '.join(unknown)}; registered: {', '.join(known)}")
         args.planners = [(name, {}) for name in names]
-    for key, default in (("reps", 10), ("windows", "all"), ("seed", 0)):
+    for key, default in (("split", "test"), ("reps", 10), ("windows", "all"), ("seed", 0)):
         if getattr(args, key) is None:
             setattr(args, key, getattr(bench, key) if bench is not None else default)
     args.windows = str(args.windows)
@@ -105,7 +115,7 @@ def _inputs(args: argparse.Namespace) -> Path:
     given = scenario_mod.data_dir_of(args.data_dir)
     if given is None:
         raise ValueError(
-            "the bench replays univ/test from the ETH/UCY data directory; pass --data-dir DIR or set TWIN_DATA=DIR"
+            "the bench replays ETH/UCY recordings from their data directory; pass --data-dir DIR or set TWIN_DATA=DIR"
         )
     try:
         scenario_mod.check_data_dir(given.resolve())
@@ -126,7 +136,7 @@ def main(args: argparse.Namespace) -> int:
         return EXIT_OK
     try:
         data_dir = _inputs(args)
-        chosen = subset(windows.univ_windows(data_dir), args.windows, args.seed)
+        chosen = subset(windows.split_windows(data_dir, args.split), args.windows, args.seed)
     except (ValueError, DatasetError) as e:  # BenchFileError is a ValueError
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -147,7 +157,7 @@ def main(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     todo = sum(j.key not in done for j in jobs)
     print(
-        f"{len(jobs)} episodes ({len(chosen)} windows x {args.reps} reps x {len(planners)} planners), "
+        f"{len(jobs)} episodes ({len(chosen)} {args.split} windows x {args.reps} reps x {len(planners)} planners), "
         f"{len(jobs) - todo} already in {results}",
         file=sys.stderr,
     )

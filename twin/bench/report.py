@@ -142,12 +142,13 @@ def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | Non
     ]
     for e in table.values():
         name = e["planner"] + (f" `{json.dumps(e['params'], sort_keys=True)}`" if e["params"] else "")
+        name += "" if e["split"] == "test" else f" ({e['split']} windows)"
         cells = [_pct(e[key]) for key, _, _ in RATE_COLUMNS]
         cells.append("–" if e["max_fb"] is None else f"{100 * e['max_fb']:.0f}")
         cells.append("–" if e["plan_ms_median"] is None else f"{e['plan_ms_median']:.1f}")
         cells.append(f"{e['ran']}" + (f" ({e['cannot_start']} could not start)" if e["cannot_start"] else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-        ref = paper.row(e["planner"]) if compare else None
+        ref = paper.row(e["planner"]) if compare and e["split"] == "test" else None  # the paper ran the test only
         if ref is not None:
             ref_cells = [f"{ref[col]:.1f}" for _, col, _ in RATE_COLUMNS]
             ref_cells += [f"{ref['max_fb']:.0f}", f"{ref['runtime_ms']:.1f}", "412 x 10"]
@@ -197,7 +198,7 @@ def _rates_png(table: dict[str, dict[str, Any]], compare: bool) -> bytes:
                 capsize=4,
                 label="twin (95 % CI)" if i == 0 else None,
             )
-            ref = paper.row(e["planner"]) if compare else None
+            ref = paper.row(e["planner"]) if compare and e["split"] == "test" else None
             if ref is not None:
                 ax.plot([i], [ref[col]], "x", color="tab:red", markersize=9, label="paper" if i == 0 else None)
         ax.set_title(label)

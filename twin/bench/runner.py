@@ -34,7 +34,7 @@ import numpy as np
 from twin import provenance, regress
 from twin.bench import episodes, metrics, worlds
 from twin.bench.picks import REPETITIONS, pick
-from twin.bench.windows import WINDOWS_VERSION, Window
+from twin.bench.windows import WINDOWS_VERSION, Window, split_of
 
 BENCH_VERSION = 1  # the rows' layout and the protocol of twin/bench; bump when either changes
 WALL_CLOCK_FIELDS = (
@@ -165,6 +165,7 @@ def run_job(job: Job, data_dir: Path) -> dict[str, Any]:
     row: dict[str, Any] = {
         "bench_version": BENCH_VERSION,
         "windows_version": WINDOWS_VERSION,
+        "split": split_of(w.file),
         "file": w.file,
         "start_frame": w.start_frame,
         "rep": job.rep,

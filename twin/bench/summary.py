@@ -14,6 +14,7 @@ import numpy as np
 
 from twin.bench.metrics import max_fb
 from twin.bench.stats import wilson
+from twin.bench.windows import split_of
 
 RATES = (
     "success",
@@ -29,14 +30,17 @@ RATES = (
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Per planner (name and parameters' hash): counts, each rate as {k, n, rate, ci95}, maxFB, times."""
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    """Per split and planner (name and parameters' hash): counts, each rate as {k, n, rate, ci95}, maxFB, times.
+
+    Keys are "<planner> <hash[:8]>" on the test split, "<planner> <hash[:8]> (tune)" on the tuning one."""
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
     for row in rows:
-        groups[(row["planner"], row["params_sha256"])].append(row)
+        groups[(split_of(row["file"]), row["planner"], row["params_sha256"])].append(row)
     out = {}
-    for (name, params), group in sorted(groups.items()):
+    for (split, name, params), group in sorted(groups.items()):
         ran = [r for r in group if r["status"] == "ok"]
         entry: dict[str, Any] = {
+            "split": split,
             "planner": name,
             "params_sha256": params,
             "params": group[0].get("params", {}),
@@ -58,7 +62,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         entry["time_to_goal_s_median"] = float(np.median(times)) if times else None
         plan = [r["plan_ms_p50"] for r in ran if r.get("plan_ms_p50") is not None]
         entry["plan_ms_median"] = float(np.median(plan)) if plan else None
-        out[f"{name} {params[:8]}"] = entry
+        out[f"{name} {params[:8]}" + ("" if split == "test" else f" ({split})")] = entry
     return out
 
 
@@ -76,6 +80,7 @@ def lines(summary: dict[str, dict[str, Any]]) -> list[str]:
         mfb = "-" if e["max_fb"] is None else f"{e['max_fb']:.2f}"
         ms = "-" if e["plan_ms_median"] is None else f"{e['plan_ms_median']:.1f}"
         name = e["planner"] + (f" {json.dumps(e['params'], sort_keys=True)}" if e["params"] else "")
+        name += "" if e["split"] == "test" else f" [{e['split']} windows]"
         out.append(
             f"{name}: {e['ran']} episodes ({e['cannot_start']} could not start); success "
             f"{pct(e['success'])} %, coll<0.21 {pct(e['coll21_instants'])} %, coll<0.31 "

@@ -47,7 +47,8 @@ def render(
     from twin import render as render_mod
     from twin.bench import episodes, windows
 
-    by_key = {(w.file, w.start_frame): w for w in windows.univ_windows(data_dir)}
+    splits = {windows.split_of(row["file"]) for row in rows}
+    by_key = {(w.file, w.start_frame): w for s in sorted(splits) for w in windows.split_windows(data_dir, s)}
     videos = []
     for row in rows:
         window = by_key[(row["file"], row["start_frame"])]

@@ -12,6 +12,13 @@ authors' loop reaches, which is one step short (its sequence ends at the file's 
 These rules are the authors' loader (README.md here gives the file and line of each, and how the
 paper's text differs); on univ/test they give 261 + 151 = 412 windows. The list is a pure function
 of the two data files; `WINDOWS_VERSION` names these rules, and `digest` pins the list they give.
+
+Splits (`SPLITS`): "test" is the paper's benchmark above. "tune" is the same protocol on recordings
+that are not the test: the univ training/validation recording (uni_examples) and ZARA 01-03, where
+planners may be tuned. Those scenes are sparser (about 11 people on stage at a takeover against
+UNIV's 53), so a tune window needs 1 candidate, not 2: with 2, ZARA keeps 26 windows, with 1, 96.
+uni_examples keeps none either way (nobody there stays 22.8 s and walks 8 m); it is listed so that
+the count says so.
 """
 
 from __future__ import annotations
@@ -28,12 +35,36 @@ from twin.people import read_tracks
 WINDOWS_VERSION = 1
 
 UNIV_TEST_FILES = ("univ/test/students001.txt", "univ/test/students003.txt")
+# Not the test: the univ split's own training/validation recording and the three ZARA recordings (ZARA 03
+# exists only as its training and validation cuts).
+TUNE_FILES = (
+    "univ/train/uni_examples_train.txt",
+    "univ/val/uni_examples_val.txt",
+    "zara1/test/crowds_zara01.txt",
+    "zara2/test/crowds_zara02.txt",
+    "univ/train/crowds_zara03_train.txt",
+    "univ/val/crowds_zara03_val.txt",
+)
 STEP_S = 0.4  # one dataset step (the files' 10 frame ids) in seconds
 TAKEOVER_STEP = 7  # last observed step: steps 0..7 (8 positions, 3.2 s) are observed
 GOAL_STEP = 56  # the person's position here is the robot's goal (7 observed + 50 - 1)
 SEQUENCE_STEPS = 77  # 7 observed + 50 + 20 extra steps
 MIN_START_GOAL_M = 8.0  # candidate: >= this far between the takeover and goal positions
 MIN_CANDIDATES = 2  # window kept with at least this many candidates
+
+
+@dataclass(frozen=True)
+class Split:
+    """A list of windows: these files, each window kept with at least `min_candidates` candidates."""
+
+    files: tuple[str, ...]
+    min_candidates: int
+
+
+SPLITS = {
+    "test": Split(UNIV_TEST_FILES, MIN_CANDIDATES),  # the paper's 412 windows
+    "tune": Split(TUNE_FILES, 1),  # for tuning; never the test recordings
+}
 
 
 @dataclass(frozen=True)
@@ -55,8 +86,9 @@ class Window:
         )
 
 
-def file_windows(data_dir: Path, file: str) -> tuple[Window, ...]:
-    """The windows of one `frame ped x y` file (`file` relative to `data_dir`), in start order.
+def file_windows(data_dir: Path, file: str, min_candidates: int = MIN_CANDIDATES) -> tuple[Window, ...]:
+    """The windows of one `frame ped x y` file (`file` relative to `data_dir`), in start order, each with
+    at least `min_candidates` candidates.
 
     Raises `twin.people.DatasetError` (file and line) for a file that cannot be read.
     """
@@ -82,7 +114,7 @@ def file_windows(data_dir: Path, file: str) -> tuple[Window, ...]:
         throughout = cum[s + span] - cum[s] == span
         apart = np.hypot(*(xy[s + TAKEOVER_STEP] - xy[s + GOAL_STEP]).T) >= MIN_START_GOAL_M
         chosen = ped_ids[throughout & apart]
-        if chosen.size < MIN_CANDIDATES:
+        if chosen.size < min_candidates:
             continue
         frame = tracks.first_frame + s * step
         end = min(s + SEQUENCE_STEPS - 1, n_steps - 1)
@@ -101,7 +133,21 @@ def file_windows(data_dir: Path, file: str) -> tuple[Window, ...]:
 
 def univ_windows(data_dir: Path) -> tuple[Window, ...]:
     """The benchmark's windows: students001's then students003's, each in start order."""
-    return tuple(w for file in UNIV_TEST_FILES for w in file_windows(data_dir, file))
+    return split_windows(data_dir, "test")
+
+
+def split_windows(data_dir: Path, split: str) -> tuple[Window, ...]:
+    """The windows of a split (`SPLITS`): file by file in the split's order, each in start order."""
+    rules = SPLITS[split]
+    return tuple(w for file in rules.files for w in file_windows(data_dir, file, rules.min_candidates))
+
+
+def split_of(file: str) -> str:
+    """The split a window's file belongs to; ValueError for a file in none."""
+    for name, rules in SPLITS.items():
+        if file in rules.files:
+            return name
+    raise ValueError(f"{file!r} is in no bench split ({', '.join(SPLITS)})")
 
 
 def canonical_text(windows: tuple[Window, ...]) -> str:
