@@ -144,6 +144,7 @@ class PlanInfo:
     sample_weights: np.ndarray | None = None  # (K,)
     predictions_world: np.ndarray | None = None  # (H, T', 2) predicted people positions
     prediction_ids: np.ndarray | None = None  # (H,) ids matching Observation.people_ids
+    prediction_dt_s: float | None = None  # predictions_world[:, k] is the forecast for k + 1 such steps ahead
     diagnostics: dict[str, float] = field(default_factory=dict)  # not costs: e.g. admissible sample count
     status: str = "ok"  # STATUS_OK, or STATUS_STUCK: the planner cannot make progress toward the goal
     reason: str = ""  # why, in words, when status is not "ok"

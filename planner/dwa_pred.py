@@ -121,4 +121,5 @@ class DWAPredPlanner(DWAPlanner):
         if self._prediction is not None:
             info.predictions_world = self._prediction[best].transpose(1, 0, 2).copy()
             info.prediction_ids = self._ids.copy()
+            info.prediction_dt_s = float(self.params.step_s)
         info.diagnostics["people"] = float(len(self._index))

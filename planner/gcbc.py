@@ -109,6 +109,7 @@ class GCBCPlanner:
             plan_world=np.concatenate([robot, yaw[:, None]], axis=1),
             predictions_world=joint[:, 1:].transpose(1, 0, 2).copy(),
             prediction_ids=np.asarray(obs.people_ids)[index].copy(),
+            prediction_dt_s=float(p.step_s),
             diagnostics={
                 "people": float(len(index)),
                 "request_v_mps": request[0],

@@ -345,6 +345,7 @@ class SamplingCore:
             sample_weights=weights[logged].numpy().astype(float),
             predictions_world=prediction.permute(1, 0, 2).numpy().astype(float),
             prediction_ids=problem.scene.ids.copy(),
+            prediction_dt_s=float(self.params.step_s),
             diagnostics=diagnostics,
         )
         return self.command(problem, mean[0]), info

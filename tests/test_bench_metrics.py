@@ -164,6 +164,7 @@ def test_the_summary_counts_rates_over_the_episodes_that_ran() -> None:
 
     def row(status: str, **over) -> dict:
         base = {
+            "file": "univ/test/students003.txt",
             "planner": "dwa",
             "params_sha256": "ab" * 32,
             "status": status,
@@ -176,11 +177,11 @@ def test_the_summary_counts_rates_over_the_episodes_that_ran() -> None:
         return base
 
     rows = [
-        row("ok", success=True, time_to_goal_05_s=20.0),
-        row("ok", success=True, time_to_goal_05_s=22.0),
-        row("ok", timeout=True, fb=True, path_ratio=1.6),
-        row("ok", coll21_instants=True, coll31_instants=True),
-        {"planner": "dwa", "params_sha256": "ab" * 32, "status": "cannot_start"},
+        row("ok", success=True, time_to_goal_05_s=20.0, pred_ade_m=0.2),
+        row("ok", success=True, time_to_goal_05_s=22.0, pred_ade_m=0.4),
+        row("ok", timeout=True, fb=True, path_ratio=1.6, pred_ade_m=None),
+        row("ok", coll21_instants=True, coll31_instants=True, pred_ade_m=0.9),
+        {"file": "univ/test/students003.txt", "planner": "dwa", "params_sha256": "ab" * 32, "status": "cannot_start"},
     ]
     (entry,) = summary.summarize(rows).values()
     assert (entry["episodes"], entry["ran"], entry["cannot_start"]) == (5, 4, 1)
@@ -188,3 +189,70 @@ def test_the_summary_counts_rates_over_the_episodes_that_ran() -> None:
     assert entry["success"]["ci95"] == pytest.approx(stats.wilson(2, 4))
     assert entry["timeout"]["rate"] == 0.25 and entry["coll21_instants"]["rate"] == 0.25
     assert entry["max_fb"] == 1.6 and entry["time_to_goal_s_median"] == 21.0 and entry["plan_ms_median"] == 2.0
+    # forecast errors: over the episodes that have one (0.2, 0.4, 0.9), and apart for those that collided
+    assert entry["pred_ade_m"] == pytest.approx(0.5) and entry["pred_ade_m_collided"] == pytest.approx(0.9)
+    assert entry["pred_ade_m_not_collided"] == pytest.approx(0.3) and entry["pred_fde_m"] is None
+
+
+def _forecast_record() -> metrics.Recorder:
+    """21 steps of 0.1 s; person 7 walks x = 0.5 t and leaves the stage at t = 1.5 s, person 3 stands at (1, 1)."""
+    rec = _record([(0.0, 0.0)] * 21)
+    rec.people_ids = np.array([3, 7])
+    for k in range(21):
+        walker = [0.05 * k, 0.0] if k < 15 else [np.nan, np.nan]
+        rec.people_xy.append(np.array([[1.0, 1.0], walker]))
+    # at t = 0, for 0.4 s and 0.8 s ahead: person 7 0.3 m and 0.4 m off (truth x = 0.2, 0.4), person 3 exact
+    rec.forecasts.append((0, np.array([7, 3]), np.array([[[0.5, 0.0], [0.4, 0.4]], [[1.0, 1.0], [1.0, 1.0]]]), 0.4))
+    # at t = 1.0: person 7 is off stage at 1.8 s (not scored), person 3 exact
+    rec.forecasts.append((10, np.array([7, 3]), np.array([[[9.0, 9.0]] * 2, [[1.0, 1.0]] * 2]), 0.4))
+    # at t = 1.5: the horizon ends at 2.3 s, after the episode (not scored)
+    rec.forecasts.append((15, np.array([3]), np.array([[[5.0, 5.0]] * 2]), 0.4))
+    return rec
+
+
+def test_forecast_errors_score_whole_horizons_of_people_on_stage() -> None:
+    got = metrics.forecast_errors(_forecast_record())
+    # three (step, person) forecasts: ADE (0.35 + 0 + 0) / 3, FDE (0.4 + 0 + 0) / 3
+    assert got["pred_count"] == 3
+    assert got["pred_ade_m"] == pytest.approx(0.35 / 3, abs=1e-12)
+    assert got["pred_fde_m"] == pytest.approx(0.4 / 3, abs=1e-12)
+
+
+def test_forecast_errors_without_forecasts_or_on_a_broken_grid() -> None:
+    assert metrics.forecast_errors(_record([(0.0, 0.0)] * 5)) == {
+        "pred_ade_m": None,
+        "pred_fde_m": None,
+        "pred_count": 0,
+    }
+    rec = _forecast_record()
+    rec.forecasts = [(0, np.array([3]), np.ones((1, 2, 2)), 0.25)]
+    with pytest.raises(ValueError, match="not a whole number of 0.1 s control periods"):
+        metrics.forecast_errors(rec)
+
+
+def test_a_constant_velocity_forecast_of_a_straight_walker_is_exact(tmp_path) -> None:
+    # In a real episode: mppi's constant-velocity people against the replay of a person walking
+    # straight at 1 m/s (0.4 m per 0.4 s step), forecast 4.8 s ahead at every control step.
+    from tests.helpers import write_people, write_scenario
+    from twin import scenario
+    from twin.episode import Episode
+
+    write_people(tmp_path, [(10 * k, 5, 1.0 + 0.4 * k, 2.0) for k in range(30)])
+    path = write_scenario(
+        tmp_path,
+        """\
+        version: 1
+        name: straight
+        timeout_s: 6.0
+        goal: {x: 4.0, y: 0.0}
+        people: {file: people.txt, tangible: false}
+        planner: {name: mppi, params: {samples: 32}}
+        """,
+    )
+    sc, p = scenario.load(path)
+    rec = metrics.Recorder()
+    Episode.build(sc, p, None).run(step_observers=(rec,))
+    got = metrics.forecast_errors(rec)
+    # the forecasts made in the first 6 - 4.8 = 1.2 s have their horizon inside the episode
+    assert got["pred_count"] >= 10
+    assert got["pred_ade_m"] < 1e-5 and got["pred_fde_m"] < 1e-5  # float32 plans

@@ -29,17 +29,21 @@ def _row(
 def test_the_report_is_table_1_beside_the_paper(tmp_path: Path, capsys) -> None:
     # mppi-nar: 8 of 10 episodes succeed, 1 collides, 1 times out; path ratios 1.0 .. 1.3 (one FB)
     rows = [_row("mppi-nar", i, i < 8, i == 8, 1.0 + 0.03 * i + (0.03 if i == 9 else 0)) for i in range(10)]
+    for i, r in enumerate(rows):  # forecast errors 0.1 .. 1.0 m, the collided episode's 0.9 m
+        r.update(pred_ade_m=0.1 * (i + 1), pred_fde_m=0.2 * (i + 1))
     results = tmp_path / "results.jsonl"
     results.write_text("".join(json.dumps(r) + "\n" for r in rows))
     assert cli.main(["bench", "report", str(results), "--out", str(tmp_path / "report")]) == 0
     table = (tmp_path / "report" / "table.md").read_text()
-    ours, theirs = [line for line in table.splitlines() if line.startswith(("| mppi-nar", "| *paper*"))]
+    ours, theirs, _ = [line for line in table.splitlines() if line.startswith(("| mppi-nar", "| *paper*"))]
     # Wilson 95 % for 8/10: (0.8 + 1.96^2/20 -+ 1.96 sqrt(0.16/10 + 1.96^2/400)) / (1 + 1.96^2/10) = 0.490, 0.943
     assert "| 80.0 [49.0–94.3] |" in ours
     # 1/10: 0.018, 0.404; 1 FB (ratio 1.3 > 1.25); maxFB 130 %; median of 3.0 .. 3.9 ms is 3.45
     assert "| 10.0 [1.8–40.4] |" in ours and "| 130 | 3.5 | 10 |" in ours
     assert theirs == "| *paper* | 89.4 | 10.4 | 39.5 | 0.2 | 0.9 | 144 | 15.8 | 412 x 10 |"
     assert paper.row("mppi-nar")["success"] == 89.4 and paper.row("constant") is None
+    # means: ADE 5.5 / 10, FDE 11 / 10, collided 0.9, the others (5.5 - 0.9) / 9
+    assert "| mppi-nar | 0.550 | 1.100 | 0.900 | 0.511 |" in table
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())
     (entry,) = summary.values()
     assert entry["success"]["k"] == 8 and entry["success"]["n"] == 10 and entry["timeout"]["k"] == 1

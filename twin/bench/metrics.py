@@ -14,6 +14,8 @@ success: the paper's, goal within 0.5 m (strict) and no instant centre distance 
 collision). timeout: the episode ran out of time, not at the goal, with no collision (the authors' rule). FB: the
 robot's path over the paper's episode, sampled at the instants as the person's is, longer than 1.25 x
 the replaced person's path from the takeover to their goal (social_nav_env.py:655-660).
+pred_ade_m / pred_fde_m: the planner's own forecasts of the people against what they then did
+(`forecast_errors`), so that prediction errors can be tied to collisions.
 """
 
 from __future__ import annotations
@@ -33,12 +35,16 @@ PLAN_PERCENTILES = (50, 90, 99)
 
 
 class Recorder:
-    """Step observer: per control step, the time, the robot's centre and its distance to the nearest person."""
+    """Step observer: per control step, the time, the robot's centre and its distance to the nearest person;
+    the people's positions, and the planner's forecast of them where it reports one (`PlanInfo`)."""
 
     def __init__(self) -> None:
         self.t_s: list[float] = []
         self.xy: list[np.ndarray] = []
         self.nearest_m: list[float] = []  # inf while nobody is on stage
+        self.people_ids: np.ndarray | None = None
+        self.people_xy: list[np.ndarray] = []  # (P, 2) per step, NaN where off stage
+        self.forecasts: list[tuple[int, np.ndarray, np.ndarray, float]] = []  # (step, ids, (H, T', 2), dt_s)
 
     def __call__(self, view: StepView) -> None:
         xy = np.asarray(view.observation.pose_world[:2], dtype=float).copy()
@@ -47,6 +53,46 @@ class Recorder:
         self.t_s.append(float(view.t_s))
         self.xy.append(xy)
         self.nearest_m.append(nearest)
+        if self.people_ids is None:
+            self.people_ids = np.asarray(view.people_ids).copy()
+        self.people_xy.append(np.where(on[:, None], view.people_xy, np.nan))
+        info = view.info
+        if info.predictions_world is not None and info.prediction_ids is not None and info.prediction_dt_s:
+            forecast = (np.asarray(info.prediction_ids).copy(), np.asarray(info.predictions_world, dtype=float).copy())
+            self.forecasts.append((len(self.t_s) - 1, *forecast, float(info.prediction_dt_s)))
+
+
+def forecast_errors(record: Recorder) -> dict[str, float | int | None]:
+    """How well the planner's forecasts matched what the people then did, in the closed loop.
+
+    Every control step's forecast whose whole horizon lies inside the episode is scored against the
+    replay, per forecast person who stays on stage throughout it: ADE, the mean distance over the
+    horizon's steps, and FDE, the distance at its last step (m), each averaged over those
+    (step, person) forecasts, whose number is `pred_count`. None where there is none (no forecast
+    reported, or episodes shorter than a horizon).
+    """
+    empty = {"pred_ade_m": None, "pred_fde_m": None, "pred_count": 0}
+    if not record.forecasts or len(record.t_s) < 2 or record.people_ids is None:
+        return empty
+    dt_ctrl = record.t_s[1] - record.t_s[0]
+    truth = np.stack(record.people_xy)  # (N, P, 2)
+    column = {int(pid): c for c, pid in enumerate(record.people_ids)}
+    ade, fde = [], []
+    for step, ids, pred, dt in record.forecasts:
+        per = round(dt / dt_ctrl)
+        if per < 1 or abs(per * dt_ctrl - dt) > 1e-9 * max(dt, 1.0):
+            raise ValueError(f"a forecast step of {dt} s is not a whole number of {dt_ctrl} s control periods")
+        at = step + per * np.arange(1, pred.shape[1] + 1)  # (T,) the steps the forecast is for
+        if at[-1] >= len(truth):
+            continue
+        real = truth[at][:, [column[int(pid)] for pid in ids]].transpose(1, 0, 2)  # (H, T, 2)
+        err = np.hypot(*(pred - real).transpose(2, 0, 1))  # (H, T)
+        whole = ~np.isnan(err).any(axis=1)
+        ade.extend(err[whole].mean(axis=1))
+        fde.extend(err[whole, -1])
+    if not ade:
+        return empty
+    return {"pred_ade_m": float(np.mean(ade)), "pred_fde_m": float(np.mean(fde)), "pred_count": len(ade)}
 
 
 def _first(mask: np.ndarray) -> int | None:
@@ -118,6 +164,7 @@ def episode_metrics(
         }
     )
     out.update(plan_times(result.plan_ms))
+    out.update(forecast_errors(record))
     return out
 
 

@@ -153,7 +153,33 @@ def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | Non
             ref_cells = [f"{ref[col]:.1f}" for _, col, _ in RATE_COLUMNS]
             ref_cells += [f"{ref['max_fb']:.0f}", f"{ref['runtime_ms']:.1f}", "412 x 10"]
             lines.append("| *paper* | " + " | ".join(ref_cells) + " |")
+    lines += _forecast_table(table)
     return "\n".join(lines) + "\n"
+
+
+def _forecast_table(table: dict[str, dict[str, Any]]) -> list[str]:
+    """The planners' own forecasts of the people against what they then did (metrics.forecast_errors)."""
+    scored = [e for e in table.values() if e.get("pred_ade_m") is not None]
+    if not scored:
+        return []
+
+    def m(x: float | None) -> str:
+        return "–" if x is None else f"{x:.3f}"
+
+    lines = [
+        "",
+        "Closed-loop forecasts: each control step's forecast of the planned-with people, over its whole horizon,",
+        "against the replay (metrics in m, means over episodes; ADE also over the episodes with and without a",
+        "collision < 0.2 m at the instants).",
+        "",
+        "| planner | ADE | FDE | ADE, collided | ADE, no collision |",
+        "|---|---|---|---|---|",
+    ]
+    for e in scored:
+        name = e["planner"] + ("" if e["split"] == "test" else f" ({e['split']} windows)")
+        cells = [e["pred_ade_m"], e["pred_fde_m"], e["pred_ade_m_collided"], e["pred_ade_m_not_collided"]]
+        lines.append(f"| {name} | " + " | ".join(m(c) for c in cells) + " |")
+    return lines
 
 
 def _png(fig) -> bytes:

@@ -62,8 +62,27 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         entry["time_to_goal_s_median"] = float(np.median(times)) if times else None
         plan = [r["plan_ms_p50"] for r in ran if r.get("plan_ms_p50") is not None]
         entry["plan_ms_median"] = float(np.median(plan)) if plan else None
+        entry.update(_forecast_means(ran))
         out[f"{name} {params[:8]}" + ("" if split == "test" else f" ({split})")] = entry
     return out
+
+
+def _forecast_means(ran: list[dict[str, Any]]) -> dict[str, float | None]:
+    """The episodes' closed-loop forecast errors (metrics.forecast_errors) averaged, ADE also apart for the
+    episodes with and without a collision (the paper's rule), so prediction errors can be tied to them."""
+
+    def mean(key: str, rows: list[dict[str, Any]]) -> float | None:
+        values = [r[key] for r in rows if r.get(key) is not None]
+        return float(np.mean(values)) if values else None
+
+    collided = [r for r in ran if r["coll21_instants"]]
+    clear = [r for r in ran if not r["coll21_instants"]]
+    return {
+        "pred_ade_m": mean("pred_ade_m", ran),
+        "pred_fde_m": mean("pred_fde_m", ran),
+        "pred_ade_m_collided": mean("pred_ade_m", collided),
+        "pred_ade_m_not_collided": mean("pred_ade_m", clear),
+    }
 
 
 def lines(summary: dict[str, dict[str, Any]]) -> list[str]:
@@ -86,5 +105,10 @@ def lines(summary: dict[str, dict[str, Any]]) -> list[str]:
             f"{pct(e['success'])} %, coll<0.21 {pct(e['coll21_instants'])} %, coll<0.31 "
             f"{pct(e['coll31_instants'])} %, timeout {pct(e['timeout'])} %, FB {pct(e['fb'])} %, maxFB {mfb}, "
             f"{ms} ms/step"
+            + (
+                ""
+                if e.get("pred_ade_m") is None
+                else f", forecast ADE {e['pred_ade_m']:.2f} m FDE {e['pred_fde_m']:.2f} m"
+            )
         )
     return out
