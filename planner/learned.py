@@ -269,12 +269,15 @@ class NARPredictor(_LearnedPredictor):
         columns = k + 1 if self._fold else k
         fixed = robot_plans.new_zeros(columns, t_len, a, 2)
         fixed[:k, :, 0] = robot_plans[..., :2]
+        noise = None
+        if self.params.stochastic:  # sampled responses: a draw per plan (and the hidden column), person and step
+            noise = torch.randn(columns, t_len, a, 2, generator=scene.generator, dtype=fixed.dtype)
         if not self._fold:
-            xy, ll = self.model.rollout(self._scene, self._goals, k, t_len, None, fixed, self._fixed_mask)
+            xy, ll = self.model.rollout(self._scene, self._goals, k, t_len, noise, fixed, self._fixed_mask)
             return Prediction(xy=xy[:, :, 1:], log_likelihood=ll[:, 0], xy_unconditioned=self._robot_free()[:t_len])
         # the last column's robot path (zeros) does not matter: nobody sees the robot there
         xy, ll = self.model.rollout(
-            self._scene, self._goals, columns, t_len, None, fixed, self._fixed_mask, alone=self._fixed_mask
+            self._scene, self._goals, columns, t_len, noise, fixed, self._fixed_mask, alone=self._fixed_mask
         )
         if self._unconditioned is None or self._unconditioned.shape[0] < t_len:
             # the first call's, so that phi4 has one baseline per planning step (CEM calls 3 times)
@@ -322,12 +325,14 @@ class _NIARForecast(_LearnedPredictor):
         self._goals = self._begin_goals(scene, goal_scene)
         goal_local = common.to_frames((self._goals - niar_scene.origin)[:, None], niar_scene.rot)[:, 0]  # (A, 2)
         self._cond = self.niar.conditioning(niar_scene.context, goal_local)  # (A, d)
-        mu, (l11, l21, l22) = self.niar.decode(
-            self._cond, torch.zeros(scene.count + 1, self.horizon, 2, dtype=hist.dtype)
-        )
+        z = torch.zeros(scene.count + 1, self.horizon, 2, dtype=hist.dtype)
+        if self.params.stochastic:  # one drawn forecast of the people; the robot agent's row stays at z = 0
+            z[1:] = torch.randn(scene.count, self.horizon, 2, generator=scene.generator, dtype=hist.dtype)
+        mu, (l11, l21, l22) = self.niar.decode(self._cond, z)
         self._mode = (mu[:1], l11[:1], l21[:1], l22[:1])  # the robot's: (1, T, 2), (1, T) x 3
         self._rot = niar_scene.rot[0]  # (2, 2) world -> robot agent frame
-        world = common.to_frames(mu.cumsum(1), niar_scene.rot.transpose(1, 2)) + niar_scene.origin[:, None]
+        actions = mu + common.colour(z, l11, l21, l22)  # = mu at z = 0
+        world = common.to_frames(actions.cumsum(1), niar_scene.rot.transpose(1, 2)) + niar_scene.origin[:, None]
         self._joint = world.transpose(0, 1)  # (T, A, 2)
         self._forecast = self._joint[:, 1:]
         return hist, valid, niar_scene

@@ -230,6 +230,11 @@ class LearnedParams:
             to at least this distance. The models learned goals 12 steps ahead (hindsight); given
             a final goal close by, they make the robot arrive as a person does, slowing down and
             standing short of it. The planner's own goal critic still sees the true goal.
+        stochastic: forecast drawn people, not their most likely paths (the paper's "-ST"
+            ablations): NAR's people respond to each plan with actions sampled from the policy
+            (a draw per plan, person and step), NIAR's people are decoded from one noise draw
+            z ~ N(0, I) per planning step instead of z = 0 (the robot agent's conditionals, phi3,
+            stay at z = 0). The draws come from the planner's seeded stream.
     """
 
     weights: str = ""
@@ -238,6 +243,7 @@ class LearnedParams:
     goal_map_penalty: float = 10.0
     likelihood_passes: int = 1
     robot_goal_min_m: float = 3.0
+    stochastic: bool = False
 
 
 class WeightsNotFound(ParameterError, FileNotFoundError):
@@ -700,9 +706,16 @@ _NAR_CRITICS = {"imitation": _ON, "social": _SOCIAL, "goal": _GOAL}
 PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
     "mppi-nar": ("mppi", {"predictor": "nar", "critics": _NAR_CRITICS}),
     "mppi-niar": ("mppi", {"predictor": "niar", "critics": {"imitation": _ON}}),
+    # the paper's ablations (Table 1 b): no social-influence reward; stochastic forecasts
+    "mppi-nar-nsi": ("mppi", {"predictor": "nar", "critics": {**_NAR_CRITICS, "social": {"enabled": False}}}),
+    "mppi-nar-st": ("mppi", {"predictor": "nar", "predictor_params": {"stochastic": True}, "critics": _NAR_CRITICS}),
     "cem-nar": ("cem", {"predictor": "nar", "critics": _NAR_CRITICS}),
     "cem-niar": ("cem", {"predictor": "niar", "critics": {"imitation": _ON}}),
     "cem-hybrid": ("cem", {"predictor": "hybrid", "critics": {"imitation": _ON}}),
+    "cem-hybrid-st": (
+        "cem",
+        {"predictor": "hybrid", "predictor_params": {"stochastic": True}, "critics": {"imitation": _ON}},
+    ),
     "dwa-nar": ("dwa-pred", {"predictor": "nar"}),
     "gcbc-nar": ("gcbc", {"predictor": "nar"}),
     "gcbc-niar": ("gcbc", {"predictor": "niar"}),

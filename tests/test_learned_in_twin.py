@@ -71,3 +71,14 @@ def test_mppi_nar_reaches_the_goal_in_the_default_scenario():
 
 def test_mppi_nar_reaches_the_goal_in_univ():
     _reaches_goal_in_univ("mppi-nar")
+
+
+@pytest.mark.parametrize("planner", ["mppi-nar-nsi", "mppi-nar-st", "cem-hybrid-st"])
+def test_the_ablation_presets_reach_the_goal_in_the_default_scenario(planner):
+    # the paper's Table 1 (b) ablations, as shipped, in the default scenario with its people
+    require_learned_weights()
+    sc, p = _load("default.yaml")
+    sc = sc.model_copy(update={"planner": scenario.PlannerSpec(name=planner)})
+    m = Episode.build(sc, p, None).run().metrics
+    assert m["termination"] == "goal", m
+    assert m["final_goal_distance_m"] <= sc.goal.tolerance_m and not m["obstacle_contact"]

@@ -426,3 +426,31 @@ def test_gcbc_with_the_shipped_weights_heads_to_its_goal(name):
     run = drive(name, (6.0, 0.0), steps=120)
     distances = np.hypot(*(run.poses[:, :2] - [6.0, 0.0]).T)
     assert distances[-1] < distances[0] - 3.0
+
+
+# ---- stochastic forecasts (the "-ST" presets) ----
+
+
+@pytest.mark.parametrize("name", ["nar", "niar", "hybrid"])
+def test_stochastic_forecasts_are_seeded_draws_with_the_robots_likelihood_unchanged(name, weights):
+    def run(stochastic: bool, seed: int):
+        p = make_predictor(name, 0.4, 12, **predictor_params(name, weights), stochastic=stochastic)
+        scene = _scene(WALKERS, seed=seed)
+        p.begin(scene)
+        return p.predict(scene, _plans(5))
+
+    mode, drawn, again, other = run(False, 0), run(True, 0), run(True, 0), run(True, 1)
+    assert torch.equal(drawn.xy, again.xy) and torch.equal(drawn.log_likelihood, again.log_likelihood)
+    assert not torch.allclose(drawn.xy, mode.xy, atol=1e-3) and not torch.allclose(drawn.xy, other.xy, atol=1e-3)
+    # the people's first step is drawn too: a random forecast, not the mode shifted later
+    assert (drawn.xy[:, 0] - mode.xy[:, 0]).norm(dim=-1).max() > 1e-4
+    if name == "nar":
+        # each plan's people respond with a draw of their own
+        assert not torch.allclose(drawn.xy[0], drawn.xy[1], atol=1e-3)
+    else:
+        # one draw per planning step, shared by the plans
+        assert (drawn.xy == drawn.xy[:1]).all()
+    if name == "niar":
+        # the goals and the robot agent's row (z = 0) are those of the most likely forecast, so phi3 is
+        # exactly the deterministic one's (hybrid's phi3 is the NAR's among the drawn people: it changes)
+        torch.testing.assert_close(drawn.log_likelihood, mode.log_likelihood, rtol=0, atol=0)
