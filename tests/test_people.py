@@ -475,6 +475,30 @@ def test_people_bodies_pose_and_offstage() -> None:
     np.testing.assert_allclose(data.mocap_pos[ids[2]], [OFFSTAGE_X0_M + 2 * OFFSTAGE_PITCH_M, OFFSTAGE_Y_M, 0.85])
 
 
+def test_parked_people_leave_the_lidars_groups_and_come_back() -> None:
+    mujoco, model, data, ids = _three_people_model()
+    geoms = [model.geom(names.person_geom(i)).id for i in range(3)]
+    bodies = PeopleBodies(model, data, ids, z_center_m=0.85)
+    state = PeopleState(
+        0.0, np.array([[1.0, 0.0], [2.0, 0.0], [0.0, 3.0]]), np.zeros((3, 2)), np.zeros(3), np.ones(3, bool)
+    )
+    bodies.apply(dataclasses.replace(state, visible=np.array([True, False, True])))
+    assert model.geom_group[geoms].tolist() == [names.GROUP_PEOPLE, names.GROUP_PARKED, names.GROUP_PEOPLE]
+    bodies.apply(dataclasses.replace(state, visible=np.array([False, True, True])))
+    assert model.geom_group[geoms].tolist() == [names.GROUP_PARKED, names.GROUP_PEOPLE, names.GROUP_PEOPLE]
+    # a reused world: new bodies on the same model find the parked geoms, and set them at the first pose
+    again = PeopleBodies(model, data, ids, z_center_m=0.85)
+    again.apply(state)
+    assert model.geom_group[geoms].tolist() == [names.GROUP_PEOPLE] * 3
+    # the lidar's groups see a person on stage and not a parked one (rays along +x: person 0 at 0.8 m)
+    group = np.zeros(6, dtype=np.uint8)
+    group[[names.GROUP_WORLD, names.GROUP_PEOPLE]] = 1
+    geomid = np.zeros(1, dtype=np.int32)
+    mujoco.mj_forward(model, data)
+    ray = (np.array([0.0, 0.0, 0.85]), np.array([1.0, 0.0, 0.0]), group, 1, -1, geomid)
+    assert mujoco.mj_ray(model, data, *ray) == pytest.approx(0.8)
+
+
 def test_people_bodies_from_replay(hand: PeopleReplay) -> None:
     mujoco, model, data, ids = _three_people_model()
     bodies = PeopleBodies(model, data, ids, z_center_m=0.85)

@@ -26,13 +26,14 @@ CHASSIS_GEOM = "chassis"  # the base's collision cylinder: the robot's inscribed
 LIDAR_SITE = "lidar"
 HOME_KEYFRAME = "home"
 
-# Geom groups: the lidar sees groups 0 and 1 only, so it never sees the robot (group 3) or
-# anything visual-only (group 2); renderers show 0-2 by default.
+# Geom groups: the lidar sees groups 0 and 1 only, so it never sees the robot (group 3),
+# anything visual-only (group 2) or parked people (group 5); renderers show 0-2 by default.
 GROUP_WORLD = 0  # floor, obstacles, walls
 GROUP_PEOPLE = 1  # people's collision capsules (seen by the lidar even when intangible)
 GROUP_VISUAL = 2  # visual-only geometry (Menagerie's "visual" class)
 GROUP_ROBOT_COLLISION = 3  # robot collision geometry (Menagerie's "collision" class)
 GROUP_OVERLAY = 4  # goal, plans, trails drawn into the scene for videos
+GROUP_PARKED = 5  # people's geoms while they are off stage: the lidar's rays skip them without a test
 
 
 def person_body(index: int) -> str:

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from planner.tracks import DatasetError, Track, TrackFormat, TrackSet, read_tracks
+from twin import names
 from twin import scenario as scenario_mod
 from twin.scenario import Scenario
 
@@ -295,6 +296,10 @@ class PeopleBodies:
     replay's order. z_center_m: height of the body frame above the floor (m), e.g. the capsule's
     centre. Visible people are placed at their position, yawed to their heading; the others are
     parked off stage at `offstage_xy`, so neither the lidar (12 m) nor contacts can reach them.
+    Their people-group geoms then move to `names.GROUP_PARKED`: out of reach they change no scan, but
+    `mj_multiRay` would still bound every one of them for every scan (in a UNIV world most people are
+    parked at any time); in that group the rays skip them at no cost. The model's groups are written
+    when someone enters or leaves, so a world reused by another episode is right after its first pose.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, mocap_ids: np.ndarray, z_center_m: float) -> None:
@@ -308,7 +313,23 @@ class PeopleBodies:
         if not math.isfinite(z_center_m):
             raise ValueError(f"PeopleBodies: z_center_m must be finite, got {z_center_m!r}")
         self._data = data
+        self._model = model
         self._ids = ids.astype(np.int64)
+        # each person's geoms in the people group (those the lidar sees; parked by an earlier episode of a
+        # reused world) and whose they are
+        geoms, owner = [], []
+        for i, mocap in enumerate(ids):
+            body = int(np.flatnonzero(model.body_mocapid == mocap)[0])
+            first, count = int(model.body_geomadr[body]), int(model.body_geomnum[body])
+            mine = [
+                g
+                for g in range(first, first + count)
+                if model.geom_group[g] in (names.GROUP_PEOPLE, names.GROUP_PARKED)
+            ]
+            geoms += mine
+            owner += [i] * len(mine)
+        self._geoms, self._owner = np.array(geoms, dtype=np.int64), np.array(owner, dtype=np.int64)
+        self._grouped: np.ndarray | None = None  # the visibility the model's groups were last set for
         self._z = float(z_center_m)
         p = ids.size
         self._offstage = np.concatenate([offstage_xy(p), np.full((p, 1), self._z)], axis=1)  # (P, 3)
@@ -329,6 +350,10 @@ class PeopleBodies:
         quat = np.stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)], axis=1)
         self._data.mocap_pos[self._ids] = np.where(vis, pos, self._offstage)
         self._data.mocap_quat[self._ids] = np.where(vis, quat, self._identity)
+        if self._grouped is None or not np.array_equal(self._grouped, state.visible):
+            on = state.visible[self._owner]
+            self._model.geom_group[self._geoms] = np.where(on, names.GROUP_PEOPLE, names.GROUP_PARKED)
+            self._grouped = state.visible.copy()
 
     def begin_interval(self, start: PeopleState, end: PeopleState) -> None:
         """Prepare `between` for one control interval, from `start` to `end`.
