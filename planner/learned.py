@@ -320,8 +320,8 @@ class _NIARForecast(_LearnedPredictor):
         """
         hist, valid = joint_history(scene)
         self._start = scene.robot_state[:2]
-        niar_scene = self.niar.encode_scene(hist, valid)
-        goal_scene = niar_scene if self.goal_model is self.niar else self.goal_model.encode_scene(hist, valid)
+        niar_scene = self._encode(self.niar, hist, valid)
+        goal_scene = niar_scene if self.goal_model is self.niar else self._encode(self.goal_model, hist, valid)
         self._goals = self._begin_goals(scene, goal_scene)
         goal_local = common.to_frames((self._goals - niar_scene.origin)[:, None], niar_scene.rot)[:, 0]  # (A, 2)
         self._cond = self.niar.conditioning(niar_scene.context, goal_local)  # (A, d)
@@ -336,6 +336,15 @@ class _NIARForecast(_LearnedPredictor):
         self._joint = world.transpose(0, 1)  # (T, A, 2)
         self._forecast = self._joint[:, 1:]
         return hist, valid, niar_scene
+
+    def _encode(self, model: NIAR, hist: torch.Tensor, valid: torch.Tensor) -> NIARScene:
+        """The joint scene's encoding; without `people_see_robot`, the people's rows are those of the
+        people encoded alone (each agent's origin and frame are its own history's either way)."""
+        joint = model.encode_scene(hist, valid)
+        if self.params.people_see_robot or hist.shape[0] < 2:
+            return joint
+        alone = model.encode_scene(hist[1:], valid[1:])
+        return NIARScene(joint.origin, joint.rot, torch.cat([joint.context[:1], alone.context]))
 
     @torch.no_grad()
     def joint_mode(self, steps: int) -> torch.Tensor:

@@ -235,6 +235,11 @@ class LearnedParams:
             (a draw per plan, person and step), NIAR's people are decoded from one noise draw
             z ~ N(0, I) per planning step instead of z = 0 (the robot agent's conditionals, phi3,
             stay at z = 0). The draws come from the planner's seeded stream.
+        people_see_robot: niar and hybrid: the people's forecast and their goals pool over the robot
+            as one more neighbour (true), or come from the people encoded without it (false), as
+            the paper's NIAR people, "unaffected by any agent", and the bench's replayed people, who
+            ignore the robot. The robot agent's own context (phi3) sees the people either way. NAR
+            (best response) always sees the robot: that is what it models.
     """
 
     weights: str = ""
@@ -244,6 +249,7 @@ class LearnedParams:
     likelihood_passes: int = 1
     robot_goal_min_m: float = 3.0
     stochastic: bool = False
+    people_see_robot: bool = True
 
 
 class WeightsNotFound(ParameterError, FileNotFoundError):

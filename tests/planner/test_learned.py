@@ -454,3 +454,21 @@ def test_stochastic_forecasts_are_seeded_draws_with_the_robots_likelihood_unchan
         # the goals and the robot agent's row (z = 0) are those of the most likely forecast, so phi3 is
         # exactly the deterministic one's (hybrid's phi3 is the NAR's among the drawn people: it changes)
         torch.testing.assert_close(drawn.log_likelihood, mode.log_likelihood, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("name", ["niar", "hybrid"])
+def test_people_who_do_not_see_the_robot_are_forecast_alike_wherever_it_is(name, weights):
+    def forecast(pose, see: bool):
+        p = make_predictor(name, 0.4, 12, **predictor_params(name, weights), people_see_robot=see)
+        scene = _scene(WALKERS, pose=pose, index=[0, 1, 2])
+        p.begin(scene)
+        return p.predict(scene, _plans(3))
+
+    here, there = (0.0, 0.0, 0.0), (1.5, 0.4, 0.3)  # the robot 1.5 m on, beside person 0
+    blind_here, blind_there = forecast(here, False), forecast(there, False)
+    assert torch.equal(blind_here.xy, blind_there.xy)  # exactly: the people are encoded without it
+    seen_here, seen_there = forecast(here, True), forecast(there, True)
+    assert not torch.allclose(seen_here.xy, seen_there.xy, atol=1e-4)  # the robot is one of their neighbours
+    if name == "niar":
+        # the robot agent's own context sees the people either way: phi3 is the same
+        torch.testing.assert_close(blind_here.log_likelihood, seen_here.log_likelihood, rtol=0, atol=0)
