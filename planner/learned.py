@@ -20,12 +20,15 @@ Per batch of K robot plans (`predict`):
 
 - `nar`:
   - people xy (K, T, H, 2): NAR best response, the robot agent follows plan k and the people
-    respond (most likely actions);
+    respond (most likely actions; with `stochastic`, actions sampled per plan, person and step);
   - log_likelihood (K,), phi3: the NAR density of plan k's steps;
   - xy_unconditioned, phi4: the NAR rollout of the people alone (no robot), one more column of the
-    plans' rollout with the robot hidden where that is exact, else a rollout of its own.
+    plans' rollout with the robot hidden where that is exact, else a rollout of its own (most
+    likely, `stochastic` or not).
 - `niar`:
-  - people xy: the goal-conditioned NIAR, most likely (z = 0), one forecast for all plans;
+  - people xy: the goal-conditioned NIAR, most likely (z = 0; with `stochastic` one draw of z per
+    planning step), one forecast for all plans; with `people_see_robot: false` the people (and
+    their goals) are encoded without the robot among their neighbours;
   - log_likelihood: the NIAR density of plan k (see below);
   - xy_unconditioned: none, the plan does not move the forecast.
 - `hybrid`:
@@ -36,7 +39,8 @@ Per batch of K robot plans (`predict`):
 How a robot plan conditions NIAR. The paper's NIAR conditionals depend only on the latent noise,
 the observation o and the goal ("each conditional is independent of other agents and time
 steps"), so a plan cannot change the people's forecast: the robot enters their context only
-through its observed (current) state, as one of the pooled neighbours, and the plan enters the
+through its observed (current) state, as one of the pooled neighbours (not even that with
+`people_see_robot: false`), and the plan enters the
 reward only through phi3, the density of the plan's steps as the robot agent's actions with the
 robot's goal. NIAR is an inverse autoregressive flow: that density needs the noise that produces
 the plan, z_t = L_t^-1 (a_t - mu_t(z_<t)), a triangular system. `likelihood_passes` Jacobi sweeps
@@ -270,8 +274,9 @@ class NARPredictor(_LearnedPredictor):
         fixed = robot_plans.new_zeros(columns, t_len, a, 2)
         fixed[:k, :, 0] = robot_plans[..., :2]
         noise = None
-        if self.params.stochastic:  # sampled responses: a draw per plan (and the hidden column), person and step
+        if self.params.stochastic:  # sampled responses: a draw per plan, person and step
             noise = torch.randn(columns, t_len, a, 2, generator=scene.generator, dtype=fixed.dtype)
+            noise[k:] = 0.0  # phi4's robot-free baseline stays the most likely, as `_robot_free`'s
         if not self._fold:
             xy, ll = self.model.rollout(self._scene, self._goals, k, t_len, noise, fixed, self._fixed_mask)
             return Prediction(xy=xy[:, :, 1:], log_likelihood=ll[:, 0], xy_unconditioned=self._robot_free()[:t_len])
@@ -313,10 +318,11 @@ class _NIARForecast(_LearnedPredictor):
         raise NotImplementedError
 
     def _begin_niar(self, scene: PeopleScene) -> tuple[torch.Tensor, torch.Tensor, NIARScene]:
-        """Encode, set the goals, decode every agent's most likely path (z = 0) in one pass.
+        """Encode, set the goals, decode every agent's path in one pass: the most likely (z = 0), or
+        with `stochastic` the people's from one draw of z (the robot agent's row stays at z = 0).
 
-        The pass is `NIAR.sample_scene` at z = 0 written out (actions = the means, tested equal to
-        it), so that the robot agent's conditionals (phi3) come from the same pass.
+        The pass is `NIAR.sample_scene` written out (at z = 0 the actions are the means, tested equal
+        to it), so that the robot agent's conditionals (phi3) come from the same pass.
         """
         hist, valid = joint_history(scene)
         self._start = scene.robot_state[:2]

@@ -264,6 +264,12 @@ def learned_params(name: str, step_s: float, horizon_steps: int, params: dict[st
     require(p.goal_map_penalty >= 0, name, f"goal_map_penalty must be >= 0, got {p.goal_map_penalty}")
     require(p.robot_goal_min_m >= 0, name, f"robot_goal_min_m must be >= 0, got {p.robot_goal_min_m}")
     require(
+        name != "nar" or p.people_see_robot,
+        name,
+        "people_see_robot: false is for niar and hybrid; NAR's people respond to the robot by design",
+        field="people_see_robot",
+    )
+    require(
         1 <= p.likelihood_passes <= horizon_steps,
         name,
         f"likelihood_passes must be in [1, horizon_steps = {horizon_steps}], got {p.likelihood_passes}",
@@ -546,6 +552,16 @@ class GCBCParams(LocalPlanParams):
     predictor (`planner.learned`: nar, niar or hybrid) by default."""
 
     predictor: str = "nar"
+
+    def validate(self, where: str) -> None:
+        """Raise ParameterError naming the first bad field (types are checked by `from_kwargs`)."""
+        super().validate(where)
+        require(
+            not (isinstance(self.predictor_params, dict) and self.predictor_params.get("stochastic")),
+            where,
+            "predictor_params.stochastic: GCBC executes the model's most likely step, it plans with no forecast",
+            field="predictor_params",
+        )
 
 
 @dataclass(frozen=True)

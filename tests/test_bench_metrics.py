@@ -218,16 +218,18 @@ def test_forecast_errors_score_whole_horizons_of_people_on_stage() -> None:
     assert got["pred_fde_m"] == pytest.approx(0.4 / 3, abs=1e-12)
 
 
-def test_forecast_errors_without_forecasts_or_on_a_broken_grid() -> None:
+def test_forecast_errors_without_forecasts_or_off_the_control_grid() -> None:
     assert metrics.forecast_errors(_record([(0.0, 0.0)] * 5)) == {
         "pred_ade_m": None,
         "pred_fde_m": None,
         "pred_count": 0,
     }
     rec = _forecast_record()
-    rec.forecasts = [(0, np.array([3]), np.ones((1, 2, 2)), 0.25)]
-    with pytest.raises(ValueError, match="not a whole number of 0.1 s control periods"):
-        metrics.forecast_errors(rec)
+    # a forecast step of 0.25 s falls between the 0.1 s control steps: left out, the others still scored
+    rec.forecasts.append((0, np.array([3]), np.ones((1, 2, 2)), 0.25))
+    assert metrics.forecast_errors(rec) == metrics.forecast_errors(_forecast_record())
+    rec.forecasts = rec.forecasts[-1:]
+    assert metrics.forecast_errors(rec) == {"pred_ade_m": None, "pred_fde_m": None, "pred_count": 0}
 
 
 def test_a_constant_velocity_forecast_of_a_straight_walker_is_exact(tmp_path) -> None:

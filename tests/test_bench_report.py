@@ -43,7 +43,7 @@ def test_the_report_is_table_1_beside_the_paper(tmp_path: Path, capsys) -> None:
     assert theirs == "| *paper* | 89.4 | 10.4 | 39.5 | 0.2 | 0.9 | 144 | 15.8 | 412 x 10 |"
     assert paper.row("mppi-nar")["success"] == 89.4 and paper.row("constant") is None
     # means: ADE 5.5 / 10, FDE 11 / 10, collided 0.9, the others (5.5 - 0.9) / 9
-    assert "| mppi-nar | 0.550 | 1.100 | 0.900 | 0.511 |" in table
+    assert "| mppi-nar | 0.550 | 1.100 | 0.900 | 0.511 | 10 of 10 |" in table
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())
     (entry,) = summary.values()
     assert entry["success"]["k"] == 8 and entry["success"]["n"] == 10 and entry["timeout"]["k"] == 1

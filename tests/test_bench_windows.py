@@ -115,3 +115,10 @@ def test_every_window_file_has_one_split():
     assert {split_of(f) for f in TUNE_FILES} == {"tune"}
     with pytest.raises(ValueError, match="in no bench split"):
         split_of("eth/test/biwi_eth.txt")
+
+
+def test_the_command_offers_the_splits_there_are():
+    from twin.bench import benchfile, command
+
+    assert command.SPLIT_NAMES == tuple(SPLITS)
+    assert benchfile.json_schema()["properties"]["split"]["enum"] == list(SPLITS)

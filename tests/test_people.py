@@ -490,13 +490,16 @@ def test_parked_people_leave_the_lidars_groups_and_come_back() -> None:
     again = PeopleBodies(model, data, ids, z_center_m=0.85)
     again.apply(state)
     assert model.geom_group[geoms].tolist() == [names.GROUP_PEOPLE] * 3
-    # the lidar's groups see a person on stage and not a parked one (rays along +x: person 0 at 0.8 m)
+    # the lidar's groups see a person on stage (along +x, person 0's surface at 0.8 m) and skip a geom in
+    # the parked group even where it stands in the ray's way
     group = np.zeros(6, dtype=np.uint8)
     group[[names.GROUP_WORLD, names.GROUP_PEOPLE]] = 1
     geomid = np.zeros(1, dtype=np.int32)
     mujoco.mj_forward(model, data)
     ray = (np.array([0.0, 0.0, 0.85]), np.array([1.0, 0.0, 0.0]), group, 1, -1, geomid)
     assert mujoco.mj_ray(model, data, *ray) == pytest.approx(0.8)
+    model.geom_group[geoms[0]] = names.GROUP_PARKED
+    assert mujoco.mj_ray(model, data, *ray) == pytest.approx(1.8) and geomid[0] == geoms[1]  # person 1 behind it
 
 
 def test_people_bodies_from_replay(hand: PeopleReplay) -> None:

@@ -2,7 +2,8 @@
 
 Only this module casts rays. Beams start at the robot's `lidar` site and lie in the site's xy
 plane (so they tilt with the robot, as on the real one). The robot never sees itself: rays see
-geom groups 0 (world) and 1 (people) only, and the robot's geoms are in groups 2 and 3.
+geom groups 0 (world) and 1 (people) only, and the robot's geoms are in groups 2 and 3 (parked,
+off-stage people are in group 5, `names.GROUP_PARKED`, which the rays skip).
 
 Ranges follow REP 117: +inf where no return within range_max, -inf where the return is closer
 than range_min. Gaussian range noise is ours (MuJoCo's sensor noise could not be seeded), drawn

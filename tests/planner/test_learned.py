@@ -472,3 +472,16 @@ def test_people_who_do_not_see_the_robot_are_forecast_alike_wherever_it_is(name,
     if name == "niar":
         # the robot agent's own context sees the people either way: phi3 is the same
         torch.testing.assert_close(blind_here.log_likelihood, seen_here.log_likelihood, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("walkers,index", [(WALKERS, None), (CROWD, list(range(7)))])
+def test_stochastic_nar_keeps_the_most_likely_robot_free_baseline(walkers, index, weights):
+    # phi4's baseline is the people's most likely path without the robot, whether it comes from the
+    # plans' rollout (3 people) or from a rollout of its own (7 people close together)
+    def unconditioned(stochastic: bool) -> torch.Tensor:
+        p = make_predictor("nar", 0.4, 12, **predictor_params("nar", weights), stochastic=stochastic)
+        scene = _scene(walkers, index=index)
+        p.begin(scene)
+        return p.predict(scene, _plans(4)).xy_unconditioned
+
+    torch.testing.assert_close(unconditioned(True), unconditioned(False), rtol=0, atol=1e-5)

@@ -53,6 +53,9 @@ BAD = [
     ("mppi-nar", {"predictor_params": {"goal_samples": 0}}, ("predictor_params", "goal_samples")),
     ("mppi-nar", {"predictor": "constant_velocity"}, ("critics", "imitation", "enabled")),
     ("gcbc-niar", {"predictor_params": {"colour": 1}}, ("predictor_params", "colour")),
+    # options that would do nothing where they are given
+    ("mppi-nar", {"predictor_params": {"people_see_robot": False}}, ("predictor_params", "people_see_robot")),
+    ("gcbc-niar", {"predictor_params": {"stochastic": True}}, ("predictor_params",)),
 ]
 
 

@@ -32,6 +32,7 @@ from pydantic import (
 
 from twin import scenario as scenario_mod
 from twin import yamlsrc
+from twin.bench.windows import SPLITS
 
 
 class BenchFileError(ValueError):
@@ -56,7 +57,7 @@ class BenchFile(_Model):
 
     version: Literal[1] = Field(description="schema version of this file")
     planners: tuple[PlannerEntry, ...] = Field(min_length=1)
-    split: Literal["test", "tune"] = Field(
+    split: Literal[tuple(SPLITS)] = Field(  # type: ignore[valid-type]
         "test", description="the paper's UNIV test windows, or the tuning windows (twin.bench.windows.SPLITS)"
     )
     reps: int = Field(10, ge=1, le=1000, description="repetitions: seeded picks of the replaced person")

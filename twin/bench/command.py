@@ -26,6 +26,7 @@ from planner import atomic
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_PLANNERS = ("mppi",)
+SPLIT_NAMES = ("test", "tune")  # twin.bench.windows.SPLITS' keys (a test holds them equal; this module stays light)
 
 
 def add_parser(sub: Any) -> None:
@@ -51,7 +52,7 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--schema", action="store_true", help="print the JSON Schema of bench files and exit")
     p.add_argument(
         "--split",
-        choices=("test", "tune"),
+        choices=SPLIT_NAMES,
         default=None,
         help="the paper's 412 UNIV test windows, or the tuning windows (ZARA, uni_examples) [test]",
     )

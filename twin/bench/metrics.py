@@ -69,7 +69,9 @@ def forecast_errors(record: Recorder) -> dict[str, float | int | None]:
     replay, per forecast person who stays on stage throughout it: ADE, the mean distance over the
     horizon's steps, and FDE, the distance at its last step (m), each averaged over those
     (step, person) forecasts, whose number is `pred_count`. None where there is none (no forecast
-    reported, or episodes shorter than a horizon).
+    reported, or episodes shorter than a horizon). A forecast whose step is not a whole number of
+    control periods (a planner's `step_s: 0.25` on the 0.1 s control period) falls between the
+    recorded steps and is not scored.
     """
     empty = {"pred_ade_m": None, "pred_fde_m": None, "pred_count": 0}
     if not record.forecasts or len(record.t_s) < 2 or record.people_ids is None:
@@ -81,7 +83,7 @@ def forecast_errors(record: Recorder) -> dict[str, float | int | None]:
     for step, ids, pred, dt in record.forecasts:
         per = round(dt / dt_ctrl)
         if per < 1 or abs(per * dt_ctrl - dt) > 1e-9 * max(dt, 1.0):
-            raise ValueError(f"a forecast step of {dt} s is not a whole number of {dt_ctrl} s control periods")
+            continue  # its times fall between the recorded control steps: not scored
         at = step + per * np.arange(1, pred.shape[1] + 1)  # (T,) the steps the forecast is for
         if at[-1] >= len(truth):
             continue

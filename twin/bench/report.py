@@ -141,8 +141,7 @@ def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | Non
         "|---|" + "---|" * len(head),
     ]
     for e in table.values():
-        name = e["planner"] + (f" `{json.dumps(e['params'], sort_keys=True)}`" if e["params"] else "")
-        name += "" if e["split"] == "test" else f" ({e['split']} windows)"
+        name = summary.label(e, code=True)
         cells = [_pct(e[key]) for key, _, _ in RATE_COLUMNS]
         cells.append("–" if e["max_fb"] is None else f"{100 * e['max_fb']:.0f}")
         cells.append("–" if e["plan_ms_median"] is None else f"{e['plan_ms_median']:.1f}")
@@ -172,13 +171,13 @@ def _forecast_table(table: dict[str, dict[str, Any]]) -> list[str]:
         "against the replay (metrics in m, means over episodes; ADE also over the episodes with and without a",
         "collision < 0.2 m at the instants).",
         "",
-        "| planner | ADE | FDE | ADE, collided | ADE, no collision |",
-        "|---|---|---|---|---|",
+        "| planner | ADE | FDE | ADE, collided | ADE, no collision | episodes scored |",
+        "|---|---|---|---|---|---|",
     ]
     for e in scored:
-        name = e["planner"] + ("" if e["split"] == "test" else f" ({e['split']} windows)")
         cells = [e["pred_ade_m"], e["pred_fde_m"], e["pred_ade_m_collided"], e["pred_ade_m_not_collided"]]
-        lines.append(f"| {name} | " + " | ".join(m(c) for c in cells) + " |")
+        row = f"| {summary.label(e, code=True)} | " + " | ".join(m(c) for c in cells)
+        lines.append(row + f" | {e['pred_n']} of {e['ran']} |")
     return lines
 
 
@@ -208,7 +207,7 @@ def _rates_png(table: dict[str, dict[str, Any]], compare: bool) -> bytes:
         ("coll31_instants", "coll31", "coll<0.31"),
     ]
     fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.5), sharey=True)
-    names = [e["planner"] for e in table.values()]
+    names = [summary.short_label(e) for e in table.values()]
     for ax, (key, col, label) in zip(axes, keys):
         for i, e in enumerate(table.values()):
             cell = e[key]
@@ -241,7 +240,7 @@ def _by_planner(rows: list[dict[str, Any]], key: str, only_success: bool = False
     for r in rows:
         if r.get("status") != "ok" or (only_success and not r.get("success")) or r.get(key) is None:
             continue
-        out.setdefault(r["planner"], []).append(float(r[key]))
+        out.setdefault(summary.short_label(r), []).append(float(r[key]))
     return out
 
 

@@ -29,13 +29,39 @@ RATES = (
 )
 
 
+def split_of_row(row: dict[str, Any]) -> str:
+    """The row's split: its own field, else its file's (rows written before rows carried it)."""
+    return row.get("split") or split_of(row["file"])
+
+
+def short_label(row_or_entry: dict[str, Any]) -> str:
+    """A planner as plots name it: the name, its parameters' hash where it has parameters, the split
+    where it is not the test."""
+    split = row_or_entry.get("split") or split_of_row(row_or_entry)
+    params = row_or_entry.get("params")
+    return (
+        row_or_entry["planner"]
+        + (f" {row_or_entry['params_sha256'][:8]}" if params else "")
+        + ("" if split == "test" else f" ({split})")
+    )
+
+
+def label(entry: dict[str, Any], code: bool = False) -> str:
+    """A summary entry's planner as tables name it: the name, its parameters as JSON (in backticks
+    with `code`, for Markdown), and the split where it is not the test."""
+    params = json.dumps(entry["params"], sort_keys=True) if entry["params"] else ""
+    if params:
+        params = f" `{params}`" if code else f" {params}"
+    return entry["planner"] + params + ("" if entry["split"] == "test" else f" ({entry['split']} windows)")
+
+
 def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per split and planner (name and parameters' hash): counts, each rate as {k, n, rate, ci95}, maxFB, times.
 
     Keys are "<planner> <hash[:8]>" on the test split, "<planner> <hash[:8]> (tune)" on the tuning one."""
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
     for row in rows:
-        groups[(split_of(row["file"]), row["planner"], row["params_sha256"])].append(row)
+        groups[(split_of_row(row), row["planner"], row["params_sha256"])].append(row)
     out = {}
     for (split, name, params), group in sorted(groups.items()):
         ran = [r for r in group if r["status"] == "ok"]
@@ -78,6 +104,7 @@ def _forecast_means(ran: list[dict[str, Any]]) -> dict[str, float | None]:
     collided = [r for r in ran if r["coll21_instants"]]
     clear = [r for r in ran if not r["coll21_instants"]]
     return {
+        "pred_n": sum(r.get("pred_ade_m") is not None for r in ran),  # the episodes these means are over
         "pred_ade_m": mean("pred_ade_m", ran),
         "pred_fde_m": mean("pred_fde_m", ran),
         "pred_ade_m_collided": mean("pred_ade_m", collided),
@@ -98,17 +125,13 @@ def lines(summary: dict[str, dict[str, Any]]) -> list[str]:
     for e in summary.values():
         mfb = "-" if e["max_fb"] is None else f"{e['max_fb']:.2f}"
         ms = "-" if e["plan_ms_median"] is None else f"{e['plan_ms_median']:.1f}"
-        name = e["planner"] + (f" {json.dumps(e['params'], sort_keys=True)}" if e["params"] else "")
-        name += "" if e["split"] == "test" else f" [{e['split']} windows]"
+        name = label(e)
         out.append(
             f"{name}: {e['ran']} episodes ({e['cannot_start']} could not start); success "
             f"{pct(e['success'])} %, coll<0.21 {pct(e['coll21_instants'])} %, coll<0.31 "
             f"{pct(e['coll31_instants'])} %, timeout {pct(e['timeout'])} %, FB {pct(e['fb'])} %, maxFB {mfb}, "
             f"{ms} ms/step"
-            + (
-                ""
-                if e.get("pred_ade_m") is None
-                else f", forecast ADE {e['pred_ade_m']:.2f} m FDE {e['pred_fde_m']:.2f} m"
-            )
+            + ("" if e.get("pred_ade_m") is None else f", forecast ADE {e['pred_ade_m']:.2f} m")
+            + ("" if e.get("pred_fde_m") is None else f" FDE {e['pred_fde_m']:.2f} m")
         )
     return out

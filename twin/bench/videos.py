@@ -14,11 +14,13 @@ from typing import Any
 
 
 def worst(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
-    """The k worst started episodes of each planner (and parameters), worst first, planners in name order."""
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    """The k worst started episodes of each split and planner (and parameters), worst first, in name order."""
+    from twin.bench.summary import split_of_row
+
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
         if r.get("status") == "ok":
-            groups.setdefault((r["planner"], r["params_sha256"]), []).append(r)
+            groups.setdefault((split_of_row(r), r["planner"], r["params_sha256"]), []).append(r)
 
     def badness(r: dict[str, Any]) -> tuple:
         closest = r.get("min_dist_instants_m")
@@ -46,8 +48,9 @@ def render(
     from twin import logread, recording
     from twin import render as render_mod
     from twin.bench import episodes, windows
+    from twin.bench.summary import split_of_row
 
-    splits = {windows.split_of(row["file"]) for row in rows}
+    splits = {split_of_row(row) for row in rows}
     by_key = {(w.file, w.start_frame): w for s in sorted(splits) for w in windows.split_windows(data_dir, s)}
     videos = []
     for row in rows:
