@@ -357,7 +357,8 @@ def test_every_learned_planner_commands_within_the_limits(name, weights):
     assert planner.name == name
     if name.startswith(("mppi", "cem")):
         terms = set(info.cost_terms)
-        assert "imitation" in terms and ("social" in terms) == name.endswith("-nar")
+        social = PRESETS[name][1]["critics"].get("social", {}).get("enabled", False)  # the NAR presets, but -nsi
+        assert "imitation" in terms and ("social" in terms) == social
 
 
 @pytest.mark.parametrize("name", ["mppi-nar", "mppi-niar", "cem-hybrid", "gcbc-nar"])
