@@ -109,7 +109,16 @@ def test_split_tune_runs_the_tuning_windows(tmp_path: Path, capsys) -> None:
     assert "1 episodes (1 tune windows x 1 reps x 1 planners)" in capsys.readouterr().err
 
 
-def test_ctrl_c_stops_cleanly_keeping_every_finished_row(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("signum", "group", "ignored", "status"),
+    [("SIGINT", True, False, 130), ("SIGTERM", False, False, 143), ("SIGINT", False, True, 130)],
+)
+def test_ctrl_c_stops_cleanly_keeping_every_finished_row(
+    tmp_path: Path, signum: str, group: bool, ignored: bool, status: int
+) -> None:
+    # Ctrl-C reaches the bench and its workers together (the process group); SIGTERM, as a scheduler or
+    # `kill` sends it, the bench alone; and a SIGINT the starting shell had set to be ignored (a script's
+    # background job) still stops it
     import os
     import signal
     import subprocess
@@ -145,6 +154,7 @@ def test_ctrl_c_stops_cleanly_keeping_every_finished_row(tmp_path: Path) -> None
         cwd=REPO,
         env={**os.environ, "PYTHONPATH": str(REPO)},
         start_new_session=True,
+        preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if ignored else None,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
@@ -152,13 +162,16 @@ def test_ctrl_c_stops_cleanly_keeping_every_finished_row(tmp_path: Path) -> None
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline and not (results.exists() and results.read_bytes().count(b"\n") >= 2):
             time.sleep(0.05)
-        os.killpg(bench.pid, signal.SIGINT)
+        if group:
+            os.killpg(bench.pid, getattr(signal, signum))
+        else:
+            os.kill(bench.pid, getattr(signal, signum))
         _, err = bench.communicate(timeout=60)
     finally:
         if bench.poll() is None:
             os.killpg(bench.pid, signal.SIGKILL)
             bench.wait()
-    assert bench.returncode == 130
+    assert bench.returncode == status
     kept = runner.read_rows(results)
     assert 2 <= len(kept) < 16 and results.read_bytes().endswith(b"\n")
     assert f"stopped: {len(kept)} of 16 episodes" in err.decode() and "Traceback" not in err.decode()

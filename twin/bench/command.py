@@ -9,7 +9,9 @@
 
 Rows go to DIR/results.jsonl (default renders/bench), one per episode; rerunning the same command
 resumes, running only the episodes without a row. Exit status 0 when every episode has its row,
-2 for bad input (nothing run), 130 when Ctrl-C stopped it (the finished rows are kept).
+2 for bad input (nothing run), 130 when Ctrl-C (SIGINT) stopped it, 143 for SIGTERM (a cluster's
+scheduler, `timeout`, `kill`); the finished rows are kept either way. The signals are caught even
+where the shell started the bench with SIGINT ignored (a background job of a script).
 """
 
 from __future__ import annotations
@@ -162,18 +164,23 @@ def main(args: argparse.Namespace) -> int:
         f"{len(jobs) - todo} already in {results}",
         file=sys.stderr,
     )
+    from twin import interrupts
+
     status = EXIT_OK
     with _Progress(todo, disable=args.no_progress) as progress:
         try:
-            runner.run(jobs, data_dir, results, workers=args.workers, ray_address=args.ray, on_row=progress.row)
-        except KeyboardInterrupt:
+            with interrupts.raised():
+                runner.run(jobs, data_dir, results, workers=args.workers, ray_address=args.ray, on_row=progress.row)
+        except interrupts.Interrupted as e:
+            status = e.exit_status
+        except KeyboardInterrupt:  # a worker's own Ctrl-C (the terminal's reaches the whole group)
             status = EXIT_INTERRUPTED
         except runner.ExecutorError as e:
             print(f"error: {e}", file=sys.stderr)
             return EXIT_BAD_INPUT
     keys = {j.key for j in jobs}
     rows = [r for r in runner.read_rows(results) if runner.row_key(r) in keys]
-    if status == EXIT_INTERRUPTED:
+    if status != EXIT_OK:
         print(
             f"stopped: {len(rows)} of {len(jobs)} episodes in {results}; rerun the command to resume", file=sys.stderr
         )
