@@ -201,3 +201,28 @@ def test_an_unwritable_out_exits_2_before_any_episode(tmp_path: Path, capsys) ->
             == 2
         )
         assert f"--out {out}: {says}" in capsys.readouterr().err
+
+
+def test_video_worst_publishes_the_report_and_videos_after_a_complete_run(tmp_path: Path, monkeypatch) -> None:
+    # the wiring: the GL backend is chosen first, and the report's one publishing path gets the rows,
+    # K and the data directory (its rendering is tested in test_bench_report.py)
+    from twin.bench import report
+
+    d = require_data_dir()
+    calls = {}
+    monkeypatch.setattr(report, "video_options", lambda args: calls.setdefault("options", "opts"))
+    monkeypatch.setattr(report, "publish", lambda *a: calls.setdefault("publish", a))
+    out = tmp_path / "bench"
+    argv = ["bench", "constant", "--windows", "1", "--reps", "1", "--workers", "1", "--video-worst", "2"]
+    assert cli.main([*argv, "--no-progress", "--data-dir", str(d), "--out", str(out)]) == 0
+    rows, folder, compare, source, k, data_dir, options = calls["publish"]
+    assert len(rows) == 1 and folder == out.resolve() and compare and source == out.resolve() / "results.jsonl"
+    assert (k, data_dir, options) == (2, d.resolve(), "opts")
+
+
+def test_a_bad_video_worst_exits_2_before_any_episode(tmp_path: Path, capsys) -> None:
+    d = require_data_dir()
+    out = tmp_path / "bench"
+    argv = ["bench", "constant", "--windows", "1", "--video-worst", "-1", "--data-dir", str(d), "--out", str(out)]
+    assert cli.main(argv) == 2
+    assert "--video-worst must be >= 0" in capsys.readouterr().err and not out.exists()

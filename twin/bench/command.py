@@ -1,8 +1,8 @@
 """`twin bench`: the paper's UNIV benchmark for one or more planners, resumable, on every core or on Ray.
 
     twin bench [PLANNER ... | --file BENCH.yaml] [--split test|tune] [--reps 10] [--windows N|all] [--seed S]
-               [--workers N] [--ray ADDRESS|auto] [--out DIR] [--tangible] [--data-dir DIR] [--no-progress]
-               [--schema]
+               [--workers N] [--ray ADDRESS|auto] [--out DIR] [--tangible] [--video-worst K] [--data-dir DIR]
+               [--no-progress] [--schema]
 
 `--split tune` runs the same protocol on the recordings planners may be tuned on (ZARA, uni_examples;
 `twin.bench.windows.SPLITS`), never on the paper's test windows.
@@ -67,6 +67,14 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--tangible", action="store_true", help="people push the robot (default: intangible, as the paper)")
     p.add_argument("--data-dir", type=Path, default=None, help="ETH/UCY data directory (default: $TWIN_DATA)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--video-worst",
+        type=int,
+        default=0,
+        metavar="K",
+        help="when every episode has its row: the report (twin bench report) and each planner's K worst "
+        "episodes as videos, in --out",
+    )
 
 
 def subset(windows: tuple, count: str, seed: int) -> tuple:
@@ -137,6 +145,15 @@ def main(args: argparse.Namespace) -> int:
     if args.schema:
         print(json.dumps(benchfile.json_schema(), indent=2))
         return EXIT_OK
+    video = None
+    if args.video_worst:  # the GL backend is chosen before the episodes import mujoco
+        from twin.bench import report
+
+        try:
+            video = report.video_options(args)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     try:
         data_dir = _inputs(args)
         chosen = subset(windows.split_windows(data_dir, args.split), args.windows, args.seed)
@@ -186,6 +203,10 @@ def main(args: argparse.Namespace) -> int:
         )
     for line in summary.lines(summary.summarize(rows)):
         print(line)
+    if video is not None and status == EXIT_OK:
+        from twin.bench import report
+
+        report.publish(rows, out, True, results, args.video_worst, data_dir, video)
     return status
 
 

@@ -51,7 +51,7 @@ def main(argv: list[str]) -> int:
     options = None
     if args.video_worst:  # the GL backend is chosen before anything imports mujoco
         try:
-            options = _video_options(args)
+            options = video_options(args)
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             return EXIT_BAD_INPUT
@@ -68,19 +68,34 @@ def main(argv: list[str]) -> int:
     except ValueError as e:  # OutputPathError among them
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    written = write(rows, out, compare=args.compare == "paper", source=args.results)
-    print(f"wrote {', '.join(str(p) for p in written)}")
-    if options is not None:
-        from twin.bench import videos
-
-        chosen = videos.worst(rows, args.video_worst)
-        made = videos.render(chosen, args.data_dir, out / "videos", options, note=lambda m: print(m, file=sys.stderr))
-        print(f"wrote {len(made)} videos into {out / 'videos'} (the {args.video_worst} worst of each planner)")
+    publish(rows, out, args.compare == "paper", args.results, args.video_worst, args.data_dir, options)
     return EXIT_OK
 
 
-def _video_options(args: argparse.Namespace):
-    """The videos' settings, after choosing the GL backend; ValueError for bad flags or no GL."""
+def publish(
+    rows: list[dict[str, Any]],
+    out: Path,
+    compare: bool,
+    source: Path | None,
+    video_worst: int = 0,
+    data_dir: Path | None = None,
+    options: Any = None,
+) -> None:
+    """Write the report of `rows` into `out`, and with `options` (`video_options`) the `video_worst`
+    worst episodes of each planner as videos in `out/videos`; says what it wrote."""
+    written = write(rows, out, compare=compare, source=source)
+    print(f"wrote {', '.join(str(p) for p in written)}")
+    if options is not None and video_worst > 0:
+        from twin.bench import videos
+
+        chosen = videos.worst(rows, video_worst)
+        made = videos.render(chosen, data_dir, out / "videos", options, note=lambda m: print(m, file=sys.stderr))
+        print(f"wrote {len(made)} videos into {out / 'videos'} (the {video_worst} worst of each planner)")
+
+
+def video_options(args: argparse.Namespace):
+    """The videos' settings, after choosing the GL backend (so before anything imports mujoco), from
+    args' video_worst and data_dir (resolved in place); ValueError for bad flags or no GL."""
     from twin import gl
     from twin import scenario as scenario_mod
 
