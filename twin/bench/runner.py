@@ -36,7 +36,7 @@ from twin.bench import episodes, metrics, worlds
 from twin.bench.picks import REPETITIONS, pick
 from twin.bench.windows import WINDOWS_VERSION, Window, split_of
 
-BENCH_VERSION = 1  # the rows' layout and the protocol of twin/bench; bump when either changes
+BENCH_VERSION = 2  # the rows' layout and the protocol of twin/bench; bump when either changes (2: split, pred_*)
 WALL_CLOCK_FIELDS = (
     "wall_s",
     "setup_s",
