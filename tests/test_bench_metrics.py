@@ -258,3 +258,21 @@ def test_a_constant_velocity_forecast_of_a_straight_walker_is_exact(tmp_path) ->
     # the forecasts made in the first 6 - 4.8 = 1.2 s have their horizon inside the episode
     assert got["pred_count"] >= 10
     assert got["pred_ade_m"] < 1e-5 and got["pred_fde_m"] < 1e-5  # float32 plans
+
+
+def test_a_robot_knocked_over_is_its_own_column() -> None:
+    rec = _record([(0.1 * k, 0.0) for k in range(10)], [1.0] * 10)
+    tipped = metrics.episode_metrics(_result(termination="tipped_over"), rec, np.array([8.0, 0.0]), 8.0, 26.8)
+    upright = metrics.episode_metrics(_result(), rec, np.array([8.0, 0.0]), 8.0, 26.8)
+    assert tipped["tipped_over"] and not tipped["timeout"] and not upright["tipped_over"]
+
+
+def test_a_column_added_later_is_rated_over_the_rows_that_have_it() -> None:
+    from twin.bench import summary
+
+    base = {"file": "univ/test/students001.txt", "planner": "mppi", "params_sha256": "0" * 64, "status": "ok"}
+    base.update({k: False for k in summary.RATES if k != "tipped_over"})
+    base.update(path_ratio=1.0, time_to_goal_05_s=None, plan_ms_p50=1.0)
+    rows = [dict(base), dict(base, tipped_over=True), dict(base, tipped_over=False)]
+    (entry,) = summary.summarize(rows).values()
+    assert (entry["tipped_over"]["k"], entry["tipped_over"]["n"]) == (1, 2) and entry["success"]["n"] == 3

@@ -161,6 +161,7 @@ def episode_metrics(
             "path_ratio": ratio,
             "fb": ratio > FB_RATIO,
             "termination": m["termination"],
+            "tipped_over": m["termination"] == "tipped_over",  # people knocked the robot over (tangible)
             "sim_time_s": m["sim_time_s"],
             "steps": m["steps"],
         }

@@ -26,6 +26,7 @@ RATES = (
     "timeout",
     "fb",
     "person_contact",
+    "tipped_over",
 )
 
 
@@ -76,12 +77,13 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "physics_error": sum(r["status"] == "physics_error" for r in group),
         }
         for key in RATES:
-            k = sum(bool(r[key]) for r in ran)
+            have = [r for r in ran if key in r]  # a column added later is over the rows that have it
+            k = sum(bool(r[key]) for r in have)
             entry[key] = {
                 "k": k,
-                "n": len(ran),
-                "rate": k / len(ran) if ran else None,
-                "ci95": list(wilson(k, len(ran))) if ran else None,
+                "n": len(have),
+                "rate": k / len(have) if have else None,
+                "ci95": list(wilson(k, len(have))) if have else None,
             }
         entry["max_fb"] = max_fb(ran)
         times = [r["time_to_goal_05_s"] for r in ran if r["success"]]
