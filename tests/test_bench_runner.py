@@ -143,3 +143,13 @@ def test_ray_rows_equal_the_pools(setup, tmp_path: Path) -> None:
     finally:
         ray.shutdown()
     assert _sorted(runner.read_rows(via_ray)) == _sorted(runner.read_rows(pool))
+
+
+def test_pool_workers_get_one_native_thread_and_the_user_keeps_their_setting(monkeypatch) -> None:
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    with runner._worker_thread_env():
+        assert os.environ["OPENBLAS_NUM_THREADS"] == "1" and os.environ["MKL_NUM_THREADS"] == "1"
+        assert os.environ["OMP_NUM_THREADS"] == "3"
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["OMP_NUM_THREADS"] == "3"

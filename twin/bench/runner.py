@@ -17,6 +17,7 @@ or Ray tasks (`ray_address`: "auto" or a cluster address; the optional `ray` ext
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import functools
 import hashlib
 import json
@@ -289,7 +290,30 @@ def _init_worker() -> None:
     torch.set_num_interop_threads(1)
 
 
+# One thread per worker for the native libraries too: DWA's numpy (OpenBLAS) otherwise spreads over
+# every core beside the other workers. The libraries read these when loaded, so they are in the
+# environment while the pool starts its forkserver (whose children inherit them; a forkserver this
+# process started earlier keeps its own); a value the user set is kept.
+WORKER_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _worker_thread_env() -> Iterator[None]:
+    added = [name for name in WORKER_THREAD_ENV if name not in os.environ]
+    os.environ.update({name: WORKER_THREAD_ENV[name] for name in added})
+    try:
+        yield
+    finally:
+        for name in added:
+            os.environ.pop(name, None)
+
+
 def _pool(jobs: list[Job], data_dir: Path, workers: int) -> Iterator[dict[str, Any]]:
+    with _worker_thread_env():
+        yield from _pool_rows(jobs, data_dir, workers)
+
+
+def _pool_rows(jobs: list[Job], data_dir: Path, workers: int) -> Iterator[dict[str, Any]]:
     ctx = multiprocessing.get_context("forkserver")
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
         futures = [pool.submit(run_job, job, data_dir) for job in jobs]
@@ -344,7 +368,7 @@ def _reachable(address: str, timeout_s: float = 5.0) -> None:
 def ray_runtime_env() -> dict[str, Any]:
     """What Ray's workers need: this checkout on their path and torch on one thread, as in the pool."""
     repo = str(Path(__file__).resolve().parents[2])
-    return {"env_vars": {"PYTHONPATH": repo, "OMP_NUM_THREADS": "1"}}
+    return {"env_vars": {"PYTHONPATH": repo, **WORKER_THREAD_ENV}}
 
 
 def _ray_job(job: Job, data_dir: str) -> dict[str, Any]:
