@@ -11,6 +11,24 @@ from twin import cli
 from twin.bench import command, runner, windows
 
 
+def _one_episode(d: Path, out: Path, *flags: str) -> list[str]:
+    """`twin bench constant` over one window and one repetition, quiet, into `out`, with `flags`."""
+    return [
+        "bench",
+        "constant",
+        "--windows",
+        "1",
+        "--reps",
+        "1",
+        *flags,
+        "--no-progress",
+        "--data-dir",
+        str(d),
+        "--out",
+        str(out),
+    ]
+
+
 @pytest.mark.parametrize(
     "argv, message",
     [
@@ -36,22 +54,7 @@ def test_a_missing_data_directory_exits_2(tmp_path: Path, capsys) -> None:
 
 def test_ray_without_the_extra_or_a_cluster_exits_2(tmp_path: Path, capsys) -> None:
     d = require_data_dir()
-    argv = [
-        "bench",
-        "constant",
-        "--windows",
-        "1",
-        "--reps",
-        "1",
-        "--ray",
-        "127.0.0.1:1",
-        "--no-progress",
-        "--data-dir",
-        str(d),
-        "--out",
-        str(tmp_path / "o"),
-    ]
-    assert cli.main(argv) == 2
+    assert cli.main(_one_episode(d, tmp_path / "o", "--ray", "127.0.0.1:1")) == 2
     err = capsys.readouterr().err
     assert "--ray needs the ray extra" in err or "cannot connect to a Ray cluster" in err
     assert not (tmp_path / "o").exists()  # nothing ran, so nothing is written
@@ -102,8 +105,7 @@ def test_a_small_bench_writes_one_row_per_episode_and_resumes(tmp_path: Path, ca
 def test_split_tune_runs_the_tuning_windows(tmp_path: Path, capsys) -> None:
     d = require_data_dir()
     out = tmp_path / "bench"
-    argv = ["bench", "constant", "--split", "tune", "--windows", "1", "--reps", "1", "--workers", "1"]
-    assert cli.main([*argv, "--no-progress", "--data-dir", str(d), "--out", str(out)]) == 0
+    assert cli.main(_one_episode(d, out, "--split", "tune", "--workers", "1")) == 0
     (row,) = runner.read_rows(out / "results.jsonl")
     assert row["split"] == "tune" and row["file"] in windows.TUNE_FILES
     assert "1 episodes (1 tune windows x 1 reps x 1 planners)" in capsys.readouterr().err
@@ -182,24 +184,7 @@ def test_an_unwritable_out_exits_2_before_any_episode(tmp_path: Path, capsys) ->
     a_file = tmp_path / "file"
     a_file.write_text("x")
     for out, says in ((a_file, "is a file, not a folder"), (a_file / "o", "cannot create it")):
-        assert (
-            cli.main(
-                [
-                    "bench",
-                    "constant",
-                    "--windows",
-                    "1",
-                    "--reps",
-                    "1",
-                    "--no-progress",
-                    "--data-dir",
-                    str(d),
-                    "--out",
-                    str(out),
-                ]
-            )
-            == 2
-        )
+        assert cli.main(_one_episode(d, out)) == 2
         assert f"--out {out}: {says}" in capsys.readouterr().err
 
 
@@ -213,8 +198,7 @@ def test_video_worst_publishes_the_report_and_videos_after_a_complete_run(tmp_pa
     monkeypatch.setattr(report, "video_options", lambda args: calls.setdefault("options", "opts"))
     monkeypatch.setattr(report, "publish", lambda *a: calls.setdefault("publish", a))
     out = tmp_path / "bench"
-    argv = ["bench", "constant", "--windows", "1", "--reps", "1", "--workers", "1", "--video-worst", "2"]
-    assert cli.main([*argv, "--no-progress", "--data-dir", str(d), "--out", str(out)]) == 0
+    assert cli.main(_one_episode(d, out, "--workers", "1", "--video-worst", "2")) == 0
     rows, folder, compare, source, k, data_dir, options = calls["publish"]
     assert len(rows) == 1 and folder == out.resolve() and compare and source == out.resolve() / "results.jsonl"
     assert (k, data_dir, options) == (2, d.resolve(), "opts")
@@ -223,6 +207,5 @@ def test_video_worst_publishes_the_report_and_videos_after_a_complete_run(tmp_pa
 def test_a_bad_video_worst_exits_2_before_any_episode(tmp_path: Path, capsys) -> None:
     d = require_data_dir()
     out = tmp_path / "bench"
-    argv = ["bench", "constant", "--windows", "1", "--video-worst", "-1", "--data-dir", str(d), "--out", str(out)]
-    assert cli.main(argv) == 2
+    assert cli.main(_one_episode(d, out, "--video-worst", "-1")) == 2
     assert "--video-worst must be >= 0" in capsys.readouterr().err and not out.exists()

@@ -12,11 +12,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from twin.bench.summary import split_of_row
+
 
 def worst(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
     """The k worst started episodes of each split and planner (and parameters), worst first, in name order."""
-    from twin.bench.summary import split_of_row
-
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
     for r in rows:
         if r.get("status") == "ok":
@@ -48,7 +48,6 @@ def render(
     from twin import logread, recording
     from twin import render as render_mod
     from twin.bench import episodes, windows
-    from twin.bench.summary import split_of_row
 
     splits = {split_of_row(row) for row in rows}
     by_key = {(w.file, w.start_frame): w for s in sorted(splits) for w in windows.split_windows(data_dir, s)}
