@@ -153,7 +153,8 @@ def test_observation_history_is_sampled_at_history_dt(tmp_path: Path) -> None:
     assert last.people_valid[0].tolist() == [False] * 2 + [True] * 6
     times = 2.0 - 0.4 * np.arange(5, -1, -1)
     np.testing.assert_allclose(last.people_xy_world[0, 2:, 1], -4.0 + 1.0 * times, atol=1e-9)
-    np.testing.assert_allclose(last.people_vel_world[0, 2:], [[0.0, 1.0]] * 6, atol=1e-9)
+    # velocities as a tracker has them: none at the person's first sample (t = 0), 1 m/s after it
+    np.testing.assert_allclose(last.people_vel_world[0, 2:], [[0.0, 0.0]] + [[0.0, 1.0]] * 5, atol=1e-9)
 
 
 def test_the_robots_history_is_its_odometry_and_unknown_before_the_start(tmp_path: Path) -> None:

@@ -358,12 +358,39 @@ def test_states_equals_repeated_state_exactly() -> None:
     )
     xy, vel, vis = r.states(ts)
     assert xy.shape == (ts.size, r.n_people, 2) and vis.shape == (ts.size, r.n_people)
+    at_sample = np.abs(ts / 0.4 - np.round(ts / 0.4)) < 1e-9
     for n, t in enumerate(ts):
         st = r.state(float(t))
         assert np.array_equal(xy[n], st.xy)
-        assert np.array_equal(vel[n], st.vel)
         assert np.array_equal(vis[n], st.visible)
+        if at_sample[n]:  # the tracked velocity is the arriving segment's, as just before the sample
+            before = r.state(float(t) - 0.2)
+            assert np.array_equal(vel[n], np.where(vis[n][:, None], before.vel, 0.0))
+        else:
+            assert np.array_equal(vel[n], st.vel)
+    assert at_sample.sum() >= 8 and not at_sample.all()
     assert np.all(np.isfinite(xy)) and np.all(np.isfinite(vel))
+
+
+def test_tracked_velocity_at_a_sample_is_the_one_seen_arriving(hand: PeopleReplay) -> None:
+    # What a planner is told (`states`) against what drives the bodies (`state`), on the hand tracks.
+    def tracked(t: float) -> np.ndarray:
+        return hand.states(np.array([t]))[1][0]
+
+    # t = 0.8 (frame 20): ped 3 has stood since frame 0 and walks off +y at 0.5 m/s from here. The
+    # body moves off now; a tracker has not seen it move yet.
+    np.testing.assert_allclose(hand.state(0.8).vel[2], [0.0, 0.5], atol=1e-12)
+    assert tracked(0.8)[2].tolist() == [0.0, 0.0]
+    np.testing.assert_allclose(tracked(1.0)[2], [0.0, 0.5], atol=1e-12)  # mid-segment: both the same
+    # t = 0 (ped 1's first sample) and t = 2.0 (seen again after its gap): nothing seen moving yet
+    np.testing.assert_allclose(hand.state(0.0).vel[0], [1.0, 0.0], atol=1e-12)
+    assert tracked(0.0)[0].tolist() == [0.0, 0.0]
+    np.testing.assert_allclose(hand.state(2.0).vel[0], [1.0, 0.0], atol=1e-12)
+    assert tracked(2.0)[0].tolist() == [0.0, 0.0]
+    # t = 0.4 (frame 10, a straight walk) and t = 2.4 (ped 1's last sample): the arriving 1 m/s
+    np.testing.assert_allclose(tracked(0.4)[0], [1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(tracked(2.4)[0], [1.0, 0.0], atol=1e-12)
+    assert tracked(1.2)[1].tolist() == [0.0, 0.0]  # ped 2's lone sample
 
 
 def test_biwi_eth_time_base_changes_times_not_positions() -> None:

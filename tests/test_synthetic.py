@@ -89,8 +89,11 @@ def test_replays_over_the_whole_episode() -> None:
     r = PeopleReplay(read_tracks(COMMITTED), seconds_per_step=synthetic.SECONDS_PER_STEP, start_s=0.0, duration_s=40.0)
     xy, vel, vis = r.states(np.arange(0.0, 40.0, 0.1))
     assert vis.any(axis=1).all()  # someone crosses the corridor at every instant
-    speed = np.linalg.norm(vel, axis=-1)[vis]
-    assert speed.min() >= 1.0 and speed.max() <= 1.4
+    # tracked velocities: zero at a person's first sample (nothing seen moving yet), 1.0-1.4 m/s after
+    first = np.isclose(np.arange(0.0, 40.0, 0.1)[:, None], r.first_seen_s[None, :], atol=1e-9)
+    speed = np.linalg.norm(vel, axis=-1)
+    assert np.all(speed[vis & first] == 0.0)
+    assert speed[vis & ~first].min() >= 1.0 and speed[vis & ~first].max() <= 1.4
 
 
 def test_write_is_atomic_replace(tmp_path: Path) -> None:

@@ -89,8 +89,12 @@ class PeopleReplay:
     """Replay of a window of a `TrackSet` in episode time, vectorised over people and instants.
 
     Positions are linear interpolations between consecutive samples (exact at sample instants);
-    velocity is the derivative of that interpolation (the segment leaving the sample at a sample
-    instant, the arriving one at a track's last sample or before a gap). A person is visible for
+    velocity is the derivative of that interpolation. At a sample instant, where the path turns,
+    `state` (what the bodies are driven by) takes the segment leaving the sample (the arriving one at
+    a track's last sample or before a gap), while `states` (what the observation is built from)
+    takes the arriving one: the velocity a tracker can have measured by then. The leaving segment
+    is the next 0.4 s of the recording; handing it to a planner would show it where the person is
+    going before they turn. A person is visible for
     tau within their track's time span and not inside a gap (two consecutive samples more than
     one frame step apart).
 
@@ -222,7 +226,9 @@ class PeopleReplay:
             raise KeyError(f"ped_id {ped_id} is not in this replay's window")
         return int(hit[0])
 
-    def _eval(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _eval(
+        self, t_s: np.ndarray, tracked: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Evaluate at episode times t_s (T,): xy (T,P,2), vel (T,P,2), heading (T,P), visible (T,P).
 
         One code path for `state` and `states`, so both give bit-identical results.
@@ -249,6 +255,7 @@ class PeopleReplay:
 
         # Velocity segment: between samples, the segment j; at a sample k, the segment leaving it,
         # or, at a track's end or before a gap, the one arriving at it; none for a lone sample.
+        # `tracked`: at a sample only the arriving segment (none at a first sample or after a gap).
         n_seg = self._seg_valid.shape[1]
         j_out = np.minimum(k, n_seg - 1)
         j_in = np.maximum(k - 1, 0)
@@ -256,8 +263,11 @@ class PeopleReplay:
         in_ok = (k >= 1) & self._seg_valid[rows, j_in]
         jv = np.where(is_sample, np.where(out_ok, j_out, np.where(in_ok, j_in, j)), j)
         has_vel = np.where(is_sample, out_ok | in_ok, seg_ok) & visible
-        vel = np.where(has_vel[..., None], self._seg_vel[rows, jv], 0.0)
         heading = self._heading[rows, jv]
+        if tracked:
+            jv = np.where(is_sample, j_in, j)
+            has_vel = np.where(is_sample, in_ok, seg_ok) & visible
+        vel = np.where(has_vel[..., None], self._seg_vel[rows, jv], 0.0)
         return xy, vel, heading, visible
 
     def state(self, t_s: float) -> PeopleState:
@@ -274,12 +284,14 @@ class PeopleReplay:
     def states(self, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """History query at episode times t_s (T,) s: xy (T, P, 2) m, vel (T, P, 2) m/s, visible (T, P).
 
-        Equal, element for element, to calling `state` at each instant.
+        Positions and visibility equal, element for element, `state`'s at each instant; velocities
+        are the tracked ones (the class docstring): at a sample instant the segment arriving there,
+        zero at a person's first sample and after a gap, since nothing has been seen to move yet.
         """
         t = np.asarray(t_s, dtype=np.float64)
         if t.ndim != 1:
             raise ValueError(f"states: t_s must have shape (T,), got {t.shape}")
-        xy, vel, _, visible = self._eval(t)
+        xy, vel, _, visible = self._eval(t, tracked=True)
         return xy, vel, visible
 
 
