@@ -177,6 +177,22 @@ def test_every_message_decodes_and_counts_match_the_rates(run: Run) -> None:
     assert summary.statistics.message_count == len(messages)
 
 
+def test_every_payload_is_what_mcap_ros2_encodes(run: Run) -> None:
+    # twin.cdr writes the payloads; mcap_ros2's own encoder, fed each decoded message, gives the same bytes
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    with open(run.log, "rb") as f:
+        schemas = {s.name: s.data.decode() for s in make_reader(f).get_summary().schemas.values()}
+    encoders = {name: serialize_dynamic(name, text)[name] for name, text in schemas.items()}
+    with open(run.log, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        checked = set()
+        for schema, _, m, decoded in reader.iter_decoded_messages(log_time_order=False):
+            assert encoders[schema.name](decoded) == bytes(m.data), schema.name
+            checked.add(schema.name)
+    assert len(checked) == len(schemas) == 8  # tf, odom, scan, markers, cmd_vel, goal, path, diagnostics
+
+
 def test_times_are_simulation_time_and_strictly_increase(run: Run) -> None:
     steps_ns = {round(s.t_s * 1e9) for s in run.seen}
     last: dict[str, int] = {}

@@ -3,7 +3,9 @@
 `Recorder(path, episode)` is a step observer (`Episode.run(step_observers=(recorder,))`); after the
 run call `recorder.finish(result)`, or `recorder.abort(reason)` when the run did not end normally.
 The file is ROS 2 flavoured MCAP (profile `ros2`, `ros2msg` schemas with the full concatenated
-definitions of `twin.ros_msgs`, `cdr` messages), so Foxglove, `ros2 bag play` and mcap_ros2 read it.
+definitions of `twin.ros_msgs`, `cdr` messages encoded by `twin.cdr`, byte for byte as mcap_ros2's
+encoder would), so Foxglove, `ros2 bag play` and mcap_ros2 read it. The mcap writer is used directly,
+not mcap_ros2's, because that one cannot close a chunk on demand, which the crash-safety policy needs.
 Every time in it is SIMULATION time, t = 0 at the start of the episode: log time, publish time and
 every header stamp (the libraries' default is the wall clock, so times are always passed).
 
@@ -62,13 +64,8 @@ from mcap.writer import LIBRARY_IDENTIFIER as MCAP_LIBRARY
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
-# The encoder mcap_ros2.writer.Writer itself uses; that Writer hides its mcap writer, so it cannot
-# close a chunk on demand (flush), which the crash-safety policy needs. mcap_ros2 has no public
-# encoder, hence the import from its module; pyproject pins mcap-ros2-support below 1.
-from mcap_ros2._dynamic import serialize_dynamic
-
 import planner.api as papi
-from twin import interrupts, provenance, ros_msgs
+from twin import cdr, interrupts, provenance, ros_msgs
 from twin import scenario as scenario_mod
 from twin.episode import Episode, EpisodeResult, StepView
 from twin.logread import BASE_FRAME, LASER_FRAME, LOG_FORMAT, METADATA_NAME, RESULT_METADATA_NAME, WORLD_FRAME
@@ -165,8 +162,10 @@ def _quat_wxyz(q: np.ndarray) -> dict[str, float]:
     return {"x": float(q[1]), "y": float(q[2]), "z": float(q[3]), "w": float(q[0])}
 
 
-def _points(xy: np.ndarray, z: float) -> list[dict[str, float]]:
-    return [{"x": x, "y": y, "z": z} for x, y in np.asarray(xy, dtype=float)[:, :2].tolist()]
+def _points(xy: np.ndarray, z: float) -> np.ndarray:
+    """(N, 3) geometry_msgs/Point rows (x, y, z), the form `twin.cdr` writes at once."""
+    xy = np.asarray(xy, dtype=float)[:, :2]
+    return np.column_stack([xy, np.full(len(xy), float(z))])
 
 
 def _json(value: Any) -> str:
@@ -198,8 +197,7 @@ class Recorder:
     which a chunk is closed (a chunk can exceed it by one message). flush_period_s: simulated
     seconds after which the open chunk is closed anyway, so a SIGKILL loses at most that much.
     max_samples: at most this many of PlanInfo.samples_world go to /plan/samples (evenly
-    spaced, so the spread stays visible); samples dominate the encoding cost, since mcap_ros2's
-    CDR writer is pure Python (benchmarks/recording.py measures it). fsync: fsync after each closed
+    spaced, so the spread stays visible; benchmarks/recording.py measures what they cost). fsync: fsync after each closed
     chunk (False only for benchmarks of the encoding itself).
 
     Run the episode inside `twin.interrupts.raised()` (as `twin run` does) so that Ctrl-C cannot cut a
@@ -353,7 +351,7 @@ class Recorder:
         if type_name not in self._schemas:
             name, text = ros_msgs.schema_name(type_name), ros_msgs.full_text(type_name)
             schema_id = self._writer.register_schema(name, SchemaEncoding.ROS2, text.encode())
-            self._schemas[type_name] = (schema_id, serialize_dynamic(name, text)[name])
+            self._schemas[type_name] = (schema_id, cdr.encoder(type_name))
         schema_id, encode = self._schemas[type_name]
         if topic not in self._channels:
             self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.CDR, schema_id)
@@ -415,7 +413,7 @@ class Recorder:
                 {
                     "header": _header(t, LASER_FRAME),
                     **self._scan_static,
-                    "ranges": np.asarray(obs.scan_ranges_m, dtype=np.float32).tolist(),
+                    "ranges": np.asarray(obs.scan_ranges_m, dtype=np.float32),
                 },
             )
         if self._has_people:

@@ -1,0 +1,161 @@
+"""The compiled CDR encoder against mcap_ros2's, byte for byte, and its input conveniences."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from mcap_ros2._dynamic import serialize_dynamic
+from mcap_ros2.decoder import DecoderFactory
+
+from twin import cdr, ros_msgs
+
+
+def _theirs(type_name: str):
+    name = ros_msgs.schema_name(type_name)
+    return serialize_dynamic(name, ros_msgs.full_text(type_name))[name]
+
+
+def _decode(type_name: str, data: bytes):
+    from mcap.records import Schema
+
+    name = ros_msgs.schema_name(type_name)
+    schema = Schema(id=1, name=name, encoding="ros2msg", data=ros_msgs.full_text(type_name).encode())
+    return DecoderFactory().decoder_for("cdr", schema)(data)
+
+
+HEADER = {"stamp": {"sec": 12, "nanosec": 300_000_000}, "frame_id": "world"}
+
+# one message of each logged type, with what makes CDR tricky: strings of odd lengths before
+# float64s, empty and fixed-size arrays, defaults (a Quaternion's w is 1), byte and bool fields
+CASES = {
+    "geometry_msgs/PoseStamped": {"header": HEADER, "pose": {"position": {"x": 1.5, "y": -2.0}}},
+    "tf2_msgs/TFMessage": {
+        "transforms": [
+            {
+                "header": HEADER,
+                "child_frame_id": "base_link",
+                "transform": {"translation": {"x": 1.0, "y": 2.0, "z": 0.1}, "rotation": {"z": 0.5, "w": 0.8}},
+            },
+            {"header": {"stamp": {"sec": 1, "nanosec": 2}, "frame_id": "bl"}, "child_frame_id": "laser"},
+        ]
+    },
+    "nav_msgs/Odometry": {
+        "header": HEADER,
+        "child_frame_id": "base_link",
+        "pose": {"pose": {"position": {"x": 3.0}}, "covariance": [0.1] * 36},
+        "twist": {"twist": {"linear": {"x": 0.7}, "angular": {"z": -0.2}}},
+    },
+    "nav_msgs/Path": {
+        "header": HEADER,
+        "poses": [{"header": HEADER, "pose": {"position": {"x": float(i), "y": 0.5 * i}}} for i in range(5)],
+    },
+    "sensor_msgs/LaserScan": {
+        "header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": "laser"},
+        "angle_min": -math.pi,
+        "angle_max": math.pi,
+        "angle_increment": 0.01,
+        "range_min": 0.15,
+        "range_max": 12.0,
+        "ranges": [1.0, float("inf"), -float("inf"), 0.333, 11.9],
+    },
+    "geometry_msgs/Twist": {"linear": {"x": 0.25}, "angular": {"z": 1.0}},
+    "visualization_msgs/MarkerArray": {
+        "markers": [
+            {"header": HEADER, "ns": "people", "id": 7, "action": 3},
+            {
+                "header": HEADER,
+                "ns": "samples",
+                "id": 2,
+                "type": 4,
+                "pose": {"orientation": {"w": 1.0}},
+                "scale": {"x": 0.02},
+                "color": {"r": 0.1, "g": 0.2, "b": 0.3, "a": 0.9},
+                "frame_locked": True,
+                "points": [{"x": 0.1 * i, "y": -0.2 * i, "z": 0.0} for i in range(7)],
+                "colors": [{"r": 1.0, "a": 1.0}],
+                "text": "héllo",
+                "texture": {"header": HEADER, "format": "png", "data": b"\x01\x02\x03"},
+                "uv_coordinates": [{"u": 0.5, "v": 0.25}],
+                "mesh_file": {"filename": "m.obj", "data": [1, 2, 3, 4, 5]},
+                "mesh_use_embedded_materials": True,
+            },
+        ]
+    },
+    "diagnostic_msgs/DiagnosticArray": {
+        "header": HEADER,
+        "status": [
+            {"level": 1, "name": "twin/metrics", "message": "running", "hardware_id": "x", "values": []},
+            {"level": 0, "name": "p", "values": [{"key": "t_s", "value": "0.1"}, {"key": "k", "value": "null"}]},
+        ],
+    },
+    "sensor_msgs/CompressedImage": {"header": HEADER, "format": "jpeg", "data": list(range(11))},
+}
+
+
+@pytest.mark.parametrize("type_name", sorted(CASES))
+def test_bytes_equal_mcap_ros2s(type_name: str) -> None:
+    message = CASES[type_name]
+    ours = cdr.encoder(type_name)(message)
+    assert ours == _theirs(type_name)(message)
+    assert ours[:4] == b"\x00\x01\x00\x00"
+
+
+def test_an_empty_message_is_all_defaults() -> None:
+    # every field missing: zeros, empty strings and sequences, and the Quaternion's default w = 1
+    for type_name in CASES:
+        assert cdr.encoder(type_name)({}) == _theirs(type_name)({}), type_name
+    decoded = _decode("geometry_msgs/PoseStamped", cdr.encoder("geometry_msgs/PoseStamped")({}))
+    assert decoded.pose.orientation.w == 1.0 and decoded.header.frame_id == ""
+
+
+def test_layout_worked_by_hand() -> None:
+    # Twist: 6 float64 from offset 0 (after the header): 48 bytes, no padding
+    twist = cdr.encoder("geometry_msgs/Twist")({"linear": {"x": 1.0}})
+    assert len(twist) == 4 + 48 and twist[4:12] == np.float64(1.0).tobytes()
+    # PoseStamped: sec (4) nanosec (4) at 0..8; frame_id "world": length 6 (with the NUL) at 8, 6 bytes
+    # at 12..18; padding to 24 for the first float64; 7 float64 to 80
+    data = cdr.encoder("geometry_msgs/PoseStamped")({"header": HEADER})
+    body = data[4:]
+    assert body[8:12] == (6).to_bytes(4, "little") and body[12:18] == b"world\0"
+    assert body[18:24] == b"\0" * 6 and len(body) == 24 + 7 * 8
+    assert body[24 + 6 * 8 :] == np.float64(1.0).tobytes()  # the default w
+
+
+def test_numpy_arrays_give_the_same_bytes_as_lists() -> None:
+    rng = np.random.default_rng(3)
+    pts = rng.normal(size=(9, 3))
+    listed = {"markers": [{"header": HEADER, "ns": "a", "points": [dict(zip("xyz", p)) for p in pts.tolist()]}]}
+    arrays = {"markers": [{"header": HEADER, "ns": "a", "points": pts}]}
+    enc = cdr.encoder("visualization_msgs/MarkerArray")
+    assert enc(arrays) == enc(listed) == _theirs("visualization_msgs/MarkerArray")(listed)
+    colors = rng.uniform(size=(4, 4)).astype(np.float32)
+    listed = {"markers": [{"colors": [dict(zip("rgba", c)) for c in colors.tolist()]}]}
+    assert enc({"markers": [{"colors": colors}]}) == _theirs("visualization_msgs/MarkerArray")(listed)
+    ranges = rng.uniform(0.1, 12.0, 800).astype(np.float32)
+    scan = {"header": HEADER, "ranges": ranges}
+    assert cdr.encoder("sensor_msgs/LaserScan")(scan) == _theirs("sensor_msgs/LaserScan")(
+        {"header": HEADER, "ranges": ranges.tolist()}
+    )
+    # an empty (0, 3) array is an empty sequence: a count of 0 and no alignment padding
+    assert enc({"markers": [{"ns": "abc", "points": np.zeros((0, 3))}]}) == _theirs("visualization_msgs/MarkerArray")(
+        {"markers": [{"ns": "abc", "points": []}]}
+    )
+
+
+def test_decoded_back_equal() -> None:
+    message = CASES["visualization_msgs/MarkerArray"]
+    decoded = _decode("visualization_msgs/MarkerArray", cdr.encoder("visualization_msgs/MarkerArray")(message))
+    strip = decoded.markers[1]
+    assert strip.text == "héllo" and strip.frame_locked and strip.mesh_use_embedded_materials
+    assert [(p.x, p.y) for p in strip.points] == [(0.1 * i, -0.2 * i) for i in range(7)]
+    assert bytes(strip.texture.data) == b"\x01\x02\x03" and list(strip.mesh_file.data) == [1, 2, 3, 4, 5]
+
+
+def test_every_definition_compiles_and_unknown_types_are_refused() -> None:
+    for type_name in ros_msgs.DEFINITIONS:
+        assert cdr.encoder(type_name)({})[:4] == cdr.HEADER
+    assert cdr.encoder("sensor_msgs/msg/LaserScan") is not None
+    with pytest.raises(KeyError, match="no message definition"):
+        cdr.encoder("sensor_msgs/PointCloud2")
