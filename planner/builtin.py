@@ -1,6 +1,9 @@
-"""Imports every built-in planner module so that their `@register` decorators run, and registers
-the paper's learned planners as presets (`settings.PRESETS`): an existing planner class with some
-parameters preset.
+"""Where the built-in planners live, and the paper's learned planners as presets (`settings.PRESETS`):
+an existing planner class with some parameters preset.
+
+`planner.registry` asks this module for a name (`load`): only the module that registers it is
+imported (and for a preset, its base planner's module), so a run of `dwa` never imports torch;
+listing every name (`load_all`) imports them all.
 
 | preset | planner | predictor | critics beyond the base planner's defaults |
 |---|---|---|---|
@@ -22,14 +25,39 @@ PlanInfo).
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
-from planner import cem, dwa, dwa_pred, gcbc, learned, mppi, scripted  # noqa: F401
 from planner.api import PlannerContext
 from planner.registry import PLANNERS, register
 from planner.settings import PRESETS, merge
 
-__all__ = ["PRESETS", "merge"]
+__all__ = ["MODULES", "PRESETS", "load", "load_all", "merge"]
+
+# planner name -> the module whose `@register` makes it (tests/planner/test_api.py checks the table)
+MODULES = {
+    "cem": "planner.cem",
+    "constant": "planner.scripted",
+    "dwa": "planner.dwa",
+    "dwa-pred": "planner.dwa_pred",
+    "gcbc": "planner.gcbc",
+    "mppi": "planner.mppi",
+}
+
+
+def load(name: str) -> None:
+    """Register the built-in planner or preset `name` (nothing for another name)."""
+    base = PRESETS[name][0] if name in PRESETS else name
+    if base in MODULES:
+        importlib.import_module(MODULES[base])
+    if name in PRESETS and name not in PLANNERS.registered_names():
+        _register_preset(name, *PRESETS[name])
+
+
+def load_all() -> None:
+    """Register every built-in planner and preset."""
+    for name in [*MODULES, *PRESETS]:
+        load(name)
 
 
 def _register_preset(name: str, base_name: str, preset: dict[str, Any]) -> None:
@@ -50,7 +78,3 @@ def _register_preset(name: str, base_name: str, preset: dict[str, Any]) -> None:
 
     factory.__doc__ = cls.__doc__
     register(name)(factory)
-
-
-for _name, (_base, _preset) in PRESETS.items():
-    _register_preset(_name, _base, _preset)

@@ -28,13 +28,13 @@ import numpy as np
 import torch
 
 from planner.api import Command, Observation, ParameterError, PlanInfo, PlannerContext
-from planner.dynamics import TorchDynamics
 from planner.params import from_kwargs
 from planner.predict import planning_predictor
 from planner.progress import StallWatch
 from planner.registry import register
 from planner.sampling import DTYPE, LocalSceneBuilder, torch_threads
 from planner.settings import GCBCParams, gcbc_needs_policy
+from planner.torch_dynamics import TorchDynamics
 
 
 def displacement_to_command(d_robot: np.ndarray, step_s: float) -> tuple[float, float]:

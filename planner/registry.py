@@ -2,11 +2,12 @@
 `planner.params.predictor`) and how the twin builds and checks them.
 
 Modules register their classes with the `register` / `register_predictor` decorators. Lookups
-import the built-in modules first (`planner.builtin` for planners, `planner.predict` and
-`planner.learned` for predictors), so `make_predictor("nar", ...)` works whatever was imported
-before; nothing is imported until a name is looked up, so importing this module stays cheap (no
-torch for tools that only read scenarios). Import order: api <- registry <- every planner module
-<- builtin; api imports nothing of the package.
+import the built-in modules first, so `make_predictor("nar", ...)` works whatever was imported
+before: for a planner, only the module that registers that name (`planner.builtin.load`), so that
+a `dwa` run does not pay for torch; for a predictor, `planner.predict` and `planner.learned`; all
+of them to list the names. Nothing is imported until a name is looked up, so importing this module
+stays cheap (no torch for tools that only read scenarios). Import order: api <- registry <- every
+planner module <- builtin; api imports nothing of the package.
 """
 
 from __future__ import annotations
@@ -29,11 +30,14 @@ class Registry:
         kind: "planner", "predictor": for messages.
         builtin: modules imported (once) before the first lookup; their decorators register the
             built-in names.
+        loader: or a module with `load(name)` and `load_all()`, which import what registers one
+            built-in name, or all of them.
     """
 
-    def __init__(self, kind: str, builtin: tuple[str, ...]) -> None:
+    def __init__(self, kind: str, builtin: tuple[str, ...] = (), loader: str | None = None) -> None:
         self.kind = kind
         self._builtin = builtin
+        self._loader = loader
         self._loaded = False
         self._factories: dict[str, Callable[..., Any]] = {}
 
@@ -69,7 +73,10 @@ class Registry:
 
     def get(self, name: str) -> Callable[..., Any]:
         """The factory registered as `name`; KeyError listing the registered names otherwise."""
-        self._load()
+        if name not in self._factories and self._loader is not None:
+            importlib.import_module(self._loader).load(name)
+        if name not in self._factories:
+            self._load()
         try:
             return self._factories[name]
         except KeyError:
@@ -84,12 +91,14 @@ class Registry:
         try:
             for module in self._builtin:
                 importlib.import_module(module)
+            if self._loader is not None:
+                importlib.import_module(self._loader).load_all()
         except BaseException:
             self._loaded = False
             raise
 
 
-PLANNERS = Registry("planner", ("planner.builtin",))
+PLANNERS = Registry("planner", loader="planner.builtin")
 PREDICTORS = Registry("predictor", ("planner.predict", "planner.learned"))
 
 

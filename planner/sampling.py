@@ -28,7 +28,6 @@ import torch
 from planner.api import Command, Observation, PlanInfo, PlannerContext
 from planner.costmap import CostmapBuilder, LocalCostmap, remove_near, scan_points_world
 from planner.critics import Critic, CriticContext, build_critics
-from planner.dynamics import TorchDynamics
 from planner.globalplan import GlobalPlanner
 from planner.params import from_kwargs
 from planner.predict import (
@@ -42,6 +41,7 @@ from planner.predict import (
 )
 from planner.progress import StallWatch
 from planner.settings import LocalPlanParams, SamplingParams
+from planner.torch_dynamics import TorchDynamics
 
 DTYPE = torch.float32
 

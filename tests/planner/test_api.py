@@ -170,6 +170,30 @@ def test_api_imports_nothing_of_the_package():
     assert loaded == "['planner', 'planner.api']"
 
 
+def test_a_planner_name_imports_only_its_own_module():
+    # `dwa` is numpy only: building it must not pay for torch (2 s of a run's start-up)
+    code = (
+        "import sys\nfrom planner import registry\nregistry.PLANNERS.get('dwa')\n"
+        "print(sorted(m for m in sys.modules if m.startswith(('planner.', 'torch')) and m.count('.') < 2))"
+    )
+    loaded = _fresh(code)
+    assert "torch" not in loaded and "planner.mppi" not in loaded and "'planner.dwa'" in loaded
+    # a preset imports its base planner's module and registers itself
+    code = "import sys\nfrom planner import registry\nf = registry.PLANNERS.get('cem-niar')\n"
+    assert _fresh(code + "print('planner.mppi' in sys.modules, f.__name__)") == "False factory"
+
+
+def test_the_builtin_module_table_names_each_planners_module():
+    from planner import builtin, registry
+
+    registry.names()  # everything loaded
+    for name, module in builtin.MODULES.items():
+        factory = registry.PLANNERS.get(name)
+        assert factory.__module__ == module, name
+    own = {n for n in registry.names() if registry.PLANNERS.get(n).__module__ not in ("planner.builtin",)}
+    assert own <= set(builtin.MODULES) | {n for n in own if n.startswith("test")}
+
+
 def test_a_predictor_is_found_without_importing_the_planners_first():
     # the predictor registry loads its own modules; planner.builtin is not needed (nor imported)
     require_learned_weights()

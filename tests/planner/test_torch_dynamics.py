@@ -9,7 +9,8 @@ import pytest
 import torch
 
 from planner.api import RobotLimits
-from planner.dynamics import TorchDynamics, clip_sequence, unicycle_rollout
+from planner.dynamics import clip_sequence, unicycle_rollout
+from planner.torch_dynamics import TorchDynamics
 
 LIMITS = RobotLimits()  # 0.7 m/s, 1.0 rad/s, 0.5 m/s^2, 3.2 rad/s^2
 

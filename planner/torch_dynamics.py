@@ -1,0 +1,109 @@
+"""`planner.dynamics` on torch tensors, for the torch planners (MPPI, CEM, GCBC).
+
+Same semantics as the numpy functions (tests check they agree), but with the limits resolved once
+into tensors, so the hot loop does no Python arithmetic on the limits and no dtype conversions.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from planner.api import RobotLimits
+from planner.dynamics import ACTION_DIM, STATE_DIM, RolloutMethod, check_dt
+
+
+class TorchDynamics:
+    """Batched DynamicWindowClipping and unicycle rollout in torch, limits resolved at construction.
+
+    Args:
+        limits: the robot's velocity and acceleration limits.
+        step_s: the planning step (seconds) over which the accelerations act and each action is held.
+        method: "exact" (arc) or "euler" integration, as in `unicycle_rollout`.
+        dtype: tensor dtype (float32 is plenty for metres and radians over a few seconds).
+
+    Shapes: K samples, T steps; actions (K, T, 2) as (v_mps, w_radps); states (K, T, 3) as
+    (x_m, y_m, yaw_rad) after steps 1..T.
+    """
+
+    def __init__(
+        self, limits: RobotLimits, step_s: float, method: RolloutMethod = "exact", dtype: torch.dtype = torch.float32
+    ) -> None:
+        self.step_s = check_dt(step_s, "step_s")
+        if method not in ("exact", "euler"):
+            raise ValueError(f"method must be 'exact' or 'euler', got {method!r}")
+        self.exact = method == "exact"
+        self.dtype = dtype
+        self.limits = limits
+        self.bound_lo = torch.tensor([limits.v_min_mps, -limits.w_max_radps], dtype=dtype)
+        self.bound_hi = torch.tensor([limits.v_max_mps, limits.w_max_radps], dtype=dtype)
+        self.reach = torch.tensor([limits.a_max_mps2, limits.alpha_max_radps2], dtype=dtype) * self.step_s
+
+    def window(self, current: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(lo, hi), each like `current` (..., 2): the dynamic window of one step (see `dynamic_window`)."""
+        lo = torch.clamp(current - self.reach, min=self.bound_lo, max=self.bound_hi)
+        hi = torch.clamp(current + self.reach, min=self.bound_lo, max=self.bound_hi)
+        return lo, hi
+
+    def clip(self, action: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        """DynamicWindowClipping of `action` (..., 2) around `current` (broadcastable, (..., 2))."""
+        lo, hi = self.window(current)
+        return torch.clamp(action, min=lo, max=hi)
+
+    def clip_sequence(self, actions: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+        """Clip step t into the window of the clipped step t-1, step 0 into that of `current`.
+
+        This is the inner loop of the paper's MPPI (Algorithm 3): per sample and per step the
+        clipped velocity becomes the next step's current velocity. Loops over T only.
+
+        Args:
+            actions: (K, T, 2) requested actions.
+            current: (2,) or (K, 2) measured velocity before step 0.
+
+        Returns:
+            (K, T, 2) feasible actions.
+        """
+        if actions.ndim != 3 or actions.shape[-1] != ACTION_DIM:
+            raise ValueError(f"actions must have shape (K, T, 2) (v_mps, w_radps), got {tuple(actions.shape)}")
+        if tuple(current.shape) not in ((ACTION_DIM,), (actions.shape[0], ACTION_DIM)):
+            raise ValueError(
+                f"current must have shape (2,) or (K, 2) = ({actions.shape[0]}, 2), got {tuple(current.shape)}"
+            )
+        # Within the bounds, the window of a feasible previous action is just [prev - reach,
+        # prev + reach]: clamping a request that is already within the (convex) bounds toward a
+        # previous action that is within them too cannot leave them. So the bounds are applied once
+        # to the whole batch and the loop clamps by the rate only; only step 0, whose `current` is a
+        # measurement that may lie outside the bounds, gets the full window.
+        out = torch.clamp(actions, min=self.bound_lo, max=self.bound_hi)
+        previous = self.clip(out[:, 0], current)
+        out[:, 0] = previous
+        reach = self.reach
+        for t in range(1, actions.shape[1]):
+            torch.clamp(out[:, t], min=previous - reach, max=previous + reach, out=out[:, t])
+            previous = out[:, t]
+        return out
+
+    def rollout(self, state0: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Integrate (K, T, 2) feasible actions from `state0` (3,) or (K, 3); returns (K, T, 3).
+
+        Vectorised over K and T (cumulative sums), as `unicycle_rollout`; yaw is not wrapped.
+        """
+        if actions.ndim != 3 or actions.shape[-1] != ACTION_DIM:
+            raise ValueError(f"actions must have shape (K, T, 2) (v_mps, w_radps), got {tuple(actions.shape)}")
+        if tuple(state0.shape) not in ((STATE_DIM,), (actions.shape[0], STATE_DIM)):
+            raise ValueError(f"state0 must have shape (3,) or (K, 3), got {tuple(state0.shape)}")
+        dt = self.step_s
+        v = actions[..., 0]
+        dyaw = actions[..., 1] * dt  # (K, T)
+        yaw_end = state0[..., 2:3] + torch.cumsum(dyaw, dim=1)
+        if self.exact:
+            # chord v*dt*sinc(dyaw/2) along the mid-step heading; torch.sinc(x) = sin(pi x)/(pi x)
+            step = v * dt * torch.sinc(dyaw * (0.5 / math.pi))
+            direction = yaw_end - 0.5 * dyaw
+        else:
+            step = v * dt
+            direction = yaw_end - dyaw
+        x = state0[..., 0:1] + torch.cumsum(step * torch.cos(direction), dim=1)
+        y = state0[..., 1:2] + torch.cumsum(step * torch.sin(direction), dim=1)
+        return torch.stack([x, y, yaw_end], dim=-1)
