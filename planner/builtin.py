@@ -45,13 +45,18 @@ MODULES = {
 }
 
 
+_registered: set[str] = set()  # the presets this module has registered
+
+
 def load(name: str) -> None:
-    """Register the built-in planner or preset `name` (nothing for another name)."""
+    """Register the built-in planner or preset `name` (nothing for another name). A name someone else
+    registered first is a ValueError "registered twice", as the decorator's."""
     base = PRESETS[name][0] if name in PRESETS else name
     if base in MODULES:
         importlib.import_module(MODULES[base])
-    if name in PRESETS and name not in PLANNERS.registered_names():
+    if name in PRESETS and name not in _registered:
         _register_preset(name, *PRESETS[name])
+        _registered.add(name)
 
 
 def load_all() -> None:

@@ -229,7 +229,3 @@ def transform_poses(poses_local: np.ndarray, frame_pose: np.ndarray) -> np.ndarr
     c, s = math.cos(fyaw), math.sin(fyaw)
     x, y, yaw = poses_local[..., 0], poses_local[..., 1], poses_local[..., 2]
     return np.stack([fx + c * x - s * y, fy + s * x + c * y, yaw + fyaw], axis=-1)
-
-
-# ---- torch versions for the batched sampling planners (MPPI, CEM) ----
-#

@@ -73,7 +73,7 @@ class Registry:
 
     def get(self, name: str) -> Callable[..., Any]:
         """The factory registered as `name`; KeyError listing the registered names otherwise."""
-        if name not in self._factories and self._loader is not None:
+        if self._loader is not None:  # also for a name registered already: a clash is found here
             importlib.import_module(self._loader).load(name)
         if name not in self._factories:
             self._load()

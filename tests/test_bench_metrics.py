@@ -234,7 +234,8 @@ def test_forecast_errors_without_forecasts_or_off_the_control_grid() -> None:
 
 def test_a_constant_velocity_forecast_of_a_straight_walker_is_exact(tmp_path) -> None:
     # In a real episode: mppi's constant-velocity people against the replay of a person walking
-    # straight at 1 m/s (0.4 m per 0.4 s step), forecast 4.8 s ahead at every control step.
+    # straight at 1 m/s (0.4 m per 0.4 s step), forecast 4.8 s ahead at every control step. The
+    # episode starts one step into the track: at its first sample a tracker has no velocity yet.
     from tests.helpers import write_people, write_scenario
     from twin import scenario
     from twin.episode import Episode
@@ -247,7 +248,7 @@ def test_a_constant_velocity_forecast_of_a_straight_walker_is_exact(tmp_path) ->
         name: straight
         timeout_s: 6.0
         goal: {x: 4.0, y: 0.0}
-        people: {file: people.txt, tangible: false}
+        people: {file: people.txt, tangible: false, start_s: 0.4}
         planner: {name: mppi, params: {samples: 32}}
         """,
     )

@@ -159,3 +159,40 @@ def test_every_definition_compiles_and_unknown_types_are_refused() -> None:
     assert cdr.encoder("sensor_msgs/msg/LaserScan") is not None
     with pytest.raises(KeyError, match="no message definition"):
         cdr.encoder("sensor_msgs/PointCloud2")
+
+
+def test_none_and_loose_values_convert_as_mcap_ros2_converts_them() -> None:
+    cases = {
+        "std_msgs/Header": {"stamp": {"sec": None, "nanosec": 5.0}, "frame_id": None},
+        "geometry_msgs/Quaternion": {"x": None, "w": None},  # w's default is 1
+        "visualization_msgs/Marker": {"id": np.int64(4), "type": 3.0, "text": None, "frame_locked": 1},
+        "sensor_msgs/LaserScan": {"ranges": [1.0, None, 2.5]},
+        "diagnostic_msgs/DiagnosticStatus": {"level": 1.0, "values": [{"key": None, "value": "v"}]},
+    }
+    for type_name, message in cases.items():
+        assert cdr.encoder(type_name)(message) == _theirs(type_name)(message), type_name
+
+
+def test_values_a_type_cannot_hold_are_refused() -> None:
+    with pytest.raises(OverflowError, match="float32"):
+        cdr.encoder("sensor_msgs/LaserScan")({"ranges": [1e39]})
+    with pytest.raises(OverflowError, match="uint8"):
+        cdr.encoder("sensor_msgs/CompressedImage")({"data": np.array([1, 300])})
+    with pytest.raises(ValueError, match="bytes given for a float32"):
+        cdr.encoder("sensor_msgs/LaserScan")({"ranges": b"\x00\x00\x80\x3f"})
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):  # xy rows are not points
+        cdr.encoder("visualization_msgs/MarkerArray")({"markers": [{"points": np.zeros((3, 2))}]})
+    # infinities themselves are values a float32 holds (a scan's no-return)
+    assert cdr.encoder("sensor_msgs/LaserScan")({"ranges": [math.inf]}) == _theirs("sensor_msgs/LaserScan")(
+        {"ranges": [math.inf]}
+    )
+
+
+def test_an_array_of_float64_messages_after_a_bool_is_padded_as_a_list_would_be() -> None:
+    # uv_coordinates (float64 pairs) follow texture's uint8 data: the array must pad to 8 itself
+    uv = np.array([[0.5, 0.25], [1.0, 0.75]])
+    for data in ([1], [1, 2, 3], []):
+        listed = {"texture": {"data": data}, "uv_coordinates": [{"u": u, "v": v} for u, v in uv.tolist()]}
+        arrays = {"texture": {"data": data}, "uv_coordinates": uv}
+        enc = cdr.encoder("visualization_msgs/Marker")
+        assert enc(arrays) == enc(listed) == _theirs("visualization_msgs/Marker")(listed), data

@@ -280,10 +280,10 @@ def test_schema_into_a_closed_pipe_has_no_traceback() -> None:
 
 
 @pytest.mark.parametrize(("given", "expected"), [(None, "1"), ("3", "3")])
-def test_twin_runs_numpys_blas_on_one_thread_unless_told(given: str | None, expected: str) -> None:
+def test_the_cli_runs_numpys_blas_on_one_thread_unless_told(given: str | None, expected: str) -> None:
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     if given is not None:
         env["OPENBLAS_NUM_THREADS"] = given
-    code = "import os, twin, numpy; print(os.environ['OPENBLAS_NUM_THREADS'])"
+    code = "import os, twin.cli, numpy; print(os.environ['OPENBLAS_NUM_THREADS'])"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == expected

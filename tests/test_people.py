@@ -344,7 +344,7 @@ def test_real_window_offstage_before_and_after() -> None:
         assert not r.state(r.last_seen_s[i] + 0.01).visible[i]
 
 
-def test_states_equals_repeated_state_exactly() -> None:
+def test_states_equals_repeated_state_exactly_but_for_velocities_at_samples() -> None:
     r = _window()
     rng = np.random.default_rng(0)
     # Sample instants, midpoints, random times, before and after the window.

@@ -14,8 +14,10 @@ NUL), its UTF-8 bytes and a NUL; a sequence is a uint32 count and its elements, 
 padding is written only when there is an element; a fixed-size array has no count and is padded
 with defaults or cut to its size; a message with no fields is one uint8 0.
 
-Input: the dicts mcap_ros2 takes (a missing field is the definition's default or zero, a missing
-or None message field an empty message), and also
+Input: the dicts mcap_ros2 takes, converted as it converts them (a missing or None field is the
+definition's default or zero, a missing or None message field an empty message, an integer field
+takes int() of its value; a value its type cannot hold is an error, never wrapped or made infinite),
+and also
 - a primitive array as a numpy array, a list or a tuple;
 - a sequence (not a fixed-size array) of a message type whose fields are all of one primitive type
   (geometry_msgs/Point: 3 float64; std_msgs/ColorRGBA: 4 float32) as an (N, F) numpy array, columns
@@ -154,10 +156,40 @@ _U32 = _run_table(["uint32"])
 
 
 def _string(buf: bytearray, value: Any) -> None:
-    data = str(value).encode("utf-8")
+    data = ("" if value is None else str(value)).encode("utf-8")
     buf += _U32[(len(buf) - 4) & 7].pack(len(data) + 1)
     buf += data
     buf += b"\0"
+
+
+def _numbers(values: Any, type_name: str) -> np.ndarray:
+    """`values` as a flat array of `type_name`, converted as mcap_ros2 converts each value (None:
+    the zero default, int() of a float for an integer type), and refused where it refuses (a value
+    the type cannot hold), rather than wrapped around or turned into infinity."""
+    if isinstance(values, (bytes, bytearray)):
+        if type_name not in ("uint8", "byte"):
+            raise ValueError(f"bytes given for a {type_name}[] field (only uint8[] and byte[] take bytes)")
+        return np.frombuffer(values, dtype=np.uint8)
+    dtype = np.dtype(_DTYPES[type_name])
+    if isinstance(values, np.ndarray) and values.dtype == dtype:
+        return values.reshape(-1)
+    if not isinstance(values, np.ndarray):
+        values = [0 if v is None else v for v in values]
+    if type_name == "bool":
+        return np.asarray(values, dtype=bool).reshape(-1).view(np.uint8)
+    if dtype.kind == "f":
+        wide = np.asarray(values, dtype=np.float64).reshape(-1)
+        with np.errstate(over="ignore"):  # an overflow is reported below, by name
+            out = wide.astype(dtype)
+        if np.any(np.isinf(out) & np.isfinite(wide)):
+            raise OverflowError(f"a value of a {type_name}[] field is beyond the range of {type_name}")
+        return out
+    wide = np.asarray(values)
+    wide = (np.trunc(wide) if wide.dtype.kind == "f" else wide).reshape(-1)
+    info = np.iinfo(dtype)
+    if len(wide) and (wide.min() < info.min or wide.max() > info.max):
+        raise OverflowError(f"a value of a {type_name}[] field is beyond the range of {type_name}")
+    return wide.astype(dtype)
 
 
 def _primitive_array(buf: bytearray, values: Any, type_name: str, size: int) -> None:
@@ -171,13 +203,7 @@ def _primitive_array(buf: bytearray, values: Any, type_name: str, size: int) -> 
         for s in items:
             _string(buf, s)
         return
-    if isinstance(values, (bytes, bytearray)):
-        a = np.frombuffer(values, dtype=np.uint8)
-    else:
-        dtype = bool if type_name == "bool" else _DTYPES[type_name]
-        a = np.asarray(values if values is not None else (), dtype=dtype)
-        a = a.view(np.uint8) if type_name == "bool" else a
-    a = a.reshape(-1)
+    a = _numbers(values if values is not None else (), type_name)
     if size:
         a = np.concatenate([a, np.zeros(max(size - len(a), 0), dtype=a.dtype)])[:size]
     else:
@@ -188,13 +214,26 @@ def _primitive_array(buf: bytearray, values: Any, type_name: str, size: int) -> 
         buf += a.tobytes()
 
 
+def _flat_rows(items: np.ndarray, type_name: str, width: int, dtype: str) -> np.ndarray:
+    """An (N, width) array for a sequence of `type_name` messages, or ValueError for another shape."""
+    if items.ndim != 2 or items.shape[1] != width:
+        raise ValueError(f"an array for a {type_name}[] field must have shape (N, {width}), got {items.shape}")
+    return np.ascontiguousarray(items, dtype=dtype)
+
+
 class _Compiler:
     """Writes the source of one `_enc_<n>(buf, m)` function per message type and compiles them together."""
 
     def __init__(self) -> None:
         self.names: dict[str, str] = {}
         self.sources: list[str] = []
-        self.env: dict[str, Any] = {"_string": _string, "_primitive_array": _primitive_array, "_U32": _U32, "np": np}
+        self.env: dict[str, Any] = {
+            "_string": _string,
+            "_primitive_array": _primitive_array,
+            "_flat_rows": _flat_rows,
+            "_U32": _U32,
+            "np": np,
+        }
 
     def function(self, type_name: str) -> str:
         if type_name not in self.names:
@@ -225,12 +264,15 @@ class _Compiler:
                 run.append(("uint8", "0"))
             for f in message_fields:
                 get = f"{src}.get({f.name!r})"
-                if f.array is None and f.type in _PRIMITIVES:
-                    run.append((f.type, f"{src}.get({f.name!r}, {f.default!r})"))
+                if f.array is None and f.type in _PRIMITIVES:  # None is the default, as for mcap_ros2
+                    value = var()
+                    cast = "int" if _PRIMITIVES[f.type][0] not in "?fd" else ""
+                    run.append((f.type, f"({f.default!r} if ({value} := {get}) is None else {cast}({value}))"))
                 elif f.array is None and f.type == "string":  # inline: a Marker has seven
                     flush()
                     text = var()
-                    lines.append(f"{text} = str({src}.get({f.name!r}, {f.default!r})).encode('utf-8')")
+                    lines.append(f"{text} = {get}")
+                    lines.append(f"{text} = ({f.default!r} if {text} is None else str({text})).encode('utf-8')")
                     lines.append(f"buf += _U32[(len(buf) - 4) & 7].pack(len({text}) + 1)")
                     lines.append(f"buf += {text}")
                     lines.append("buf += b'\\0'")
@@ -271,7 +313,7 @@ class _Compiler:
                 width, dtype, align = _leaf_count(type_name), _DTYPES[flat], min(_PRIMITIVES[flat][1], 8)
                 lines += [
                     "if isinstance(items, np.ndarray):",
-                    f"    a = np.ascontiguousarray(items, dtype={dtype!r}).reshape(-1, {width})",
+                    f"    a = _flat_rows(items, {type_name!r}, {width}, {dtype!r})",
                     "    buf += _U32[(len(buf) - 4) & 7].pack(len(a))",
                     "    if len(a):",
                     f"        buf += b'\\0' * (-(len(buf) - 4) % {align})",

@@ -16,6 +16,12 @@ import os
 import sys
 from pathlib import Path
 
+# numpy's OpenBLAS starts a thread per core, and on the twin's small arrays (DWA's windows, the lidar,
+# the replay) a second thread only spins: a 10 s UNIV DWA run used twice the CPU time for a slower
+# wall clock (issue 14). One thread unless the user says otherwise, set before anything imports
+# numpy; the library itself leaves it alone (bench workers set their own, `twin.bench.runner`).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 from planner import atomic
 from planner.atomic import OutputPathError
 from twin import outputs

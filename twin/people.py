@@ -226,12 +226,11 @@ class PeopleReplay:
             raise KeyError(f"ped_id {ped_id} is not in this replay's window")
         return int(hit[0])
 
-    def _eval(
-        self, t_s: np.ndarray, tracked: bool = False
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def _eval(self, t_s: np.ndarray, tracked: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Evaluate at episode times t_s (T,): xy (T,P,2), vel (T,P,2), heading (T,P), visible (T,P).
 
-        One code path for `state` and `states`, so both give bit-identical results.
+        One code path for `state` and `states`: positions and visibility bit-identical, velocities as
+        `tracked` says (the class docstring).
         """
         t = np.asarray(t_s, dtype=np.float64)[:, None]  # (T, 1)
         u = (self.start_s + t) / self.seconds_per_step - self._slot0  # (T, P) steps since 1st sample

@@ -197,8 +197,8 @@ class Recorder:
     which a chunk is closed (a chunk can exceed it by one message). flush_period_s: simulated
     seconds after which the open chunk is closed anyway, so a SIGKILL loses at most that much.
     max_samples: at most this many of PlanInfo.samples_world go to /plan/samples (evenly
-    spaced, so the spread stays visible; benchmarks/recording.py measures what they cost). fsync: fsync after each closed
-    chunk (False only for benchmarks of the encoding itself).
+    spaced, so the spread stays visible; benchmarks/recording.py measures what they cost).
+    fsync: fsync after each closed chunk (False only for benchmarks of the encoding itself).
 
     Run the episode inside `twin.interrupts.raised()` (as `twin run` does) so that Ctrl-C cannot cut a
     write in half; then call `abort` from the handler of `Interrupted`.

@@ -12,8 +12,10 @@ forecasts compared, each over 12 steps of 0.4 s from the instant t, against the 
 - `cv_history`: constant velocity from the last 0.4 s of the history, the displacement the models see;
 - `niar`: the shipped NIAR, goal-free, most likely (z = 0), on the 8 history samples t - 0.4 k of
   everyone on stage (its neighbours the 5 nearest within 5 m, as in training).
-Scored: people on stage over the whole history, at t - 0.1 s and over the whole horizon. ADE in m,
-means per phase and over all. Prints one JSON object (benchmarks/tuning/forecast_phases.json).
+Scored: in each 0.4 s step, the people on stage over the whole history, at t - 0.1 s and over the
+whole horizon at all four of its phases (the same people at every phase). ADE in m, means per phase
+and over all. Files must be on 0.4 s steps (not biwi_eth).
+Prints one JSON object (benchmarks/tuning/forecast_phases.json).
 Run: `TWIN_DATA=... .venv/bin/python benchmarks/tuning/forecast_phases.py [--stride N]`.
 """
 
@@ -41,9 +43,12 @@ FORECASTS = ("cv_leaving", "cv_tracked", "cv_history", "niar")
 
 
 def file_errors(path: Path, niar: NIAR, stride: int) -> dict[str, list[list[float]]]:
-    """Per forecast, per phase (0..3), the ADE of every scored (instant, person)."""
-    tracks = read_tracks(path)
+    """Per forecast, per phase (0..3), the ADE of every scored (instant, person): in each 0.4 s step,
+    the same people at all four phases, so that the phases compare like with like."""
     sps = seconds_per_step(path)
+    if sps != STEP_S:
+        raise ValueError(f"{path}: {sps} s per step; the phases are of {STEP_S} s steps")
+    tracks = read_tracks(path)
     span = (tracks.last_frame - tracks.first_frame) / tracks.frame_step * sps
     replay = PeopleReplay(tracks, seconds_per_step=sps, start_s=0.0, duration_s=span)
     past = -STEP_S * np.arange(OBS - 1, -1, -1)
@@ -51,24 +56,29 @@ def file_errors(path: Path, niar: NIAR, stride: int) -> dict[str, list[list[floa
     errors = {k: [[] for _ in range(4)] for k in FORECASTS}
     block = 0
     while (OBS - 1) * STEP_S + (block + 1) * STEP_S + HORIZON * STEP_S <= span:
+        instants = []
         for phase in range(4):
             t = (OBS - 1) * STEP_S + block * STEP_S + phase * CONTROL_S
             xy, _, seen = replay.states(t + past)  # (O, P, 2) positions and visibility
-            vel_tracked = replay.states(np.array([t]))[1][0]
-            vel_leaving = replay.state(t).vel
-            before = replay.states(np.array([t - CONTROL_S]))[2][0]
             future, _, future_seen = replay.states(t + ahead)
+            before = replay.states(np.array([t - CONTROL_S]))[2][0]
+            scorable = seen.all(0) & before & future_seen.all(0)
+            instants.append((t, xy, seen, future, scorable))
+        scored = np.logical_and.reduce([i[4] for i in instants])  # (P,) at every phase of this step
+        for phase, (t, xy, seen, future, _) in enumerate(instants):
             on = np.flatnonzero(seen[-1])
-            if len(on) == 0:
-                continue
+            if not scored.any():
+                break
             hist = torch.tensor(np.where(seen[:, on, None], xy[:, on], 0.0).transpose(1, 0, 2), dtype=torch.float32)
             with torch.no_grad():
                 scene = niar.encode_scene(hist, torch.tensor(seen[:, on].T))
                 mode, _ = niar.sample_scene(scene, None, torch.zeros(1, HORIZON, len(on), 2))
-            mode = mode[0].numpy().transpose(1, 0, 2)  # (A, T, 2)
-            scored = seen[:, on].all(0) & before[on] & future_seen[:, on].all(0)
-            for a in np.flatnonzero(scored):
-                p = on[a]
+            mode = mode[0].numpy().transpose(1, 0, 2)  # (A, T, 2), rows as `on`
+            vel_tracked = replay.states(np.array([t]))[1][0]
+            vel_leaving = replay.state(t).vel
+            for a, p in enumerate(on):
+                if not scored[p]:
+                    continue
                 now, truth = xy[-1, p], future[:, p]
                 forecasts = {
                     "cv_leaving": now + vel_leaving[p] * ahead[:, None],

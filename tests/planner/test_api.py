@@ -203,3 +203,17 @@ def test_a_predictor_is_found_without_importing_the_planners_first():
     )
     assert _fresh(code) == "nar False"
     assert _fresh("from planner import registry\nprint('mppi-nar' in registry.names())") == "True"
+
+
+def test_a_preset_or_builtin_name_taken_by_someone_else_is_refused():
+    # a factory registered under a built-in name before the built-ins load must not shadow them
+    for name in ("mppi-niar", "dwa"):
+        code = (
+            "from planner import registry\n"
+            f"registry.register({name!r})(lambda context, **p: None)\n"
+            "try:\n"
+            f"    registry.PLANNERS.get({name!r})\n"
+            "except ValueError as e:\n"
+            "    print(e)\n"
+        )
+        assert _fresh(code) == f"planner {name!r} is registered twice"
