@@ -180,6 +180,19 @@ def test_bless_refuses_a_failed_run_and_the_batch_goes_on(tmp_path: Path) -> Non
     assert any("broken" in line and "physics_error" in line or "no golden" in line for line in lines), lines
 
 
+def test_a_bless_run_stamps_every_golden_with_the_checkout_as_it_began(tmp_path: Path, monkeypatch) -> None:
+    # writing the first golden into a checkout dirties it: the provenance is read once, before
+    suite = tmp_path / "suite"
+    suite.mkdir()
+    for name in ("straight_drive.yaml", "turn_in_place.yaml"):
+        shutil.copy(SUITE / name, suite)
+    states = iter(["abc123", "abc123-dirty"])
+    monkeypatch.setattr(regress.provenance, "provenance", lambda repo: {"git_revision": next(states), "versions": {}})
+    assert regress.run_suite(suite, tmp_path / "golden", None, True, REPO, say=lambda line: None) == 0
+    stamps = [json.loads((tmp_path / "golden" / f"{n}.json").read_text()) for n in ("straight_drive", "turn_in_place")]
+    assert [g["classes"][0]["provenance"]["git"] for g in stamps] == ["abc123", "abc123"]
+
+
 def test_bless_adds_a_class_beside_the_others_and_never_drops_one(tmp_path: Path, straight: dict) -> None:
     path = tmp_path / "straight_drive.json"
     regress.bless(straight, path, REPO)

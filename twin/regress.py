@@ -141,14 +141,17 @@ def with_class(
     return {"format": GOLDEN_FORMAT, "scenario": result["scenario"], "classes": classes}
 
 
-def bless(result: dict[str, Any], golden_path: Path, repo: Path) -> dict[str, Any]:
-    """Add `result` to the golden as its machine's class, with provenance; refuses a run that ended
-    in an error, and a golden file that exists but cannot be read (its classes would be lost)."""
+def bless(
+    result: dict[str, Any], golden_path: Path, repo: Path, origin: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """Add `result` to the golden as its machine's class, with provenance (`origin`, else the
+    checkout's now); refuses a run that ended in an error, and a golden file that exists but cannot
+    be read (its classes would be lost)."""
     m = result["metrics"]
     if m.get("error") is not None or m.get("termination") == "physics_error":
         raise GoldenError(f"{result['scenario']}: refusing to bless a run that ended in an error: {m.get('error')}")
     existing = load_golden(golden_path) if golden_path.exists() else None
-    origin = provenance.provenance(repo)
+    origin = origin if origin is not None else provenance.provenance(repo)
     stamp = {
         "fingerprint": result["fingerprint"],
         "git": origin["git_revision"],
@@ -313,6 +316,8 @@ def run_suite(
         say(f"error: no scenario files (*.yaml) in {suite_dir}")
         return 1
     failed = 0
+    # the checkout as it was before the first golden is written: each written golden dirties the tree
+    origin = provenance.provenance(repo) if bless_goldens else None
     for path in files:
         try:
             sc, _ = scenario_mod.load(path)
@@ -322,7 +327,7 @@ def run_suite(
             result = run(path, data_dir)
             golden_path = golden_dir / f"{sc.name}.json"
             if bless_goldens:
-                classes = [c["fingerprint"] for c in bless(result, golden_path, repo)["classes"]]
+                classes = [c["fingerprint"] for c in bless(result, golden_path, repo, origin)["classes"]]
                 say(
                     f"BLESSED {sc.name} -> {golden_path} (this machine's fingerprint class: "
                     f"{classes.index(result['fingerprint']) + 1} of {len(classes)})"
