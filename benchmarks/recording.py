@@ -14,6 +14,7 @@ Run: `TWIN_DATA=... .venv/bin/python benchmarks/recording.py`.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import statistics
 import sys
@@ -22,6 +23,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as `twin run` has it (twin/cli.py), before numpy loads
 
 from mcap.reader import make_reader  # noqa: E402
 
