@@ -39,8 +39,10 @@ def test_the_report_is_table_1_beside_the_paper(tmp_path: Path, capsys) -> None:
     # Wilson 95 % for 8/10: (0.8 + 1.96^2/20 -+ 1.96 sqrt(0.16/10 + 1.96^2/400)) / (1 + 1.96^2/10) = 0.490, 0.943
     assert "| 80.0 [49.0–94.3] |" in ours
     # 1/10: 0.018, 0.404; 1 FB (ratio 1.3 > 1.25); maxFB 130 %; median of 3.0 .. 3.9 ms is 3.45
-    assert "| 10.0 [1.8–40.4] |" in ours and "| 130 | 3.5 | 10 |" in ours
-    assert theirs == "| *paper* | 89.4 | 10.4 | 39.5 | 0.2 | 0.9 | 144 | 15.8 | 412 x 10 |"
+    assert "| 10.0 [1.8–40.4] |" in ours and "| 130 | 3.5 |" in ours
+    # no contact in any episode: success without contact is success; nobody can knock the robot over
+    assert ours.endswith("| 130 | 3.5 | 80.0 [49.0–94.3] | – | 10 |")
+    assert theirs == "| *paper* | 89.4 | 10.4 | 39.5 | 0.2 | 0.9 | 144 | 15.8 | – | – | 412 x 10 |"
     assert paper.row("mppi-nar")["success"] == 89.4 and paper.row("constant") is None
     # means: ADE 5.5 / 10, FDE 11 / 10, collided 0.9, the others (5.5 - 0.9) / 9
     assert "| mppi-nar | 0.550 | 1.100 | 0.900 | 0.511 | 10 of 10 |" in table
@@ -66,6 +68,28 @@ def test_tune_rows_are_labelled_and_have_no_paper_row(tmp_path: Path) -> None:
     assert sorted((e["split"], e["ran"]) for e in summary.values()) == [("test", 3), ("tune", 2)]
 
 
+def test_tangible_rows_are_a_line_of_their_own_with_contact_and_knock_overs(tmp_path: Path) -> None:
+    # the same planner, windows and parameters, once with intangible and once with tangible people, in
+    # one results file: two lines, never pooled; the paper's row only beside the intangible one
+    rows = [_row("mppi-nar", i, True, False, 1.0) for i in range(4)]
+    tangible = [_row("mppi-nar", i, i < 3, False, 1.0) for i in range(4)]
+    for i, r in enumerate(tangible):
+        r.update(tangible=True, person_contact=i in (1, 2), tipped_over=i == 3)
+    results = tmp_path / "results.jsonl"
+    results.write_text("".join(json.dumps(r) + "\n" for r in rows + tangible))
+    assert cli.main(["bench", "report", str(results), "--out", str(tmp_path / "report")]) == 0
+    lines = [line for line in (tmp_path / "report" / "table.md").read_text().splitlines() if line.startswith("| ")]
+    names = [line.split(" | ")[0] for line in lines[1:]]
+    assert names == ["| mppi-nar", "| *paper*", "| mppi-nar, tangible people"]
+    # tangible: 3 of 4 succeed, 2 of them touched someone: 1 of 4 without contact; 1 of 4 knocked over
+    # Wilson 95 % for 1/4: 0.046, 0.699
+    assert lines[3].startswith("| mppi-nar, tangible people | 75.0 [")
+    assert lines[3].endswith("| 25.0 [4.6–69.9] | 25.0 [4.6–69.9] | 4 |")
+    assert lines[1].endswith("| 100.0 [51.0–100.0] | – | 4 |")
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert sorted((e["tangible"], e["ran"]) for e in summary.values()) == [(False, 4), (True, 4)]
+
+
 def test_a_missing_or_empty_results_file_exits_2(tmp_path: Path, capsys) -> None:
     assert cli.main(["bench", "report", str(tmp_path / "none.jsonl")]) == 2
     assert "no such results file" in capsys.readouterr().err
@@ -87,6 +111,11 @@ def test_the_worst_are_failures_first_then_the_closest_calls() -> None:
     ]
     assert [r["window"] for r in videos.worst(rows, 3)] == [1, 2, 3]
     assert videos.worst(rows, 0) == []
+    # the same planner with tangible people is a table line of its own, so it has worst episodes of its own
+    felt = _row("mppi", 0, True, False, 1.0) | {"tangible": True, "start_frame": 0}
+    assert [r.get("tangible", False) for r in videos.worst([*rows, felt], 1)] == [False, True]
+    plain = _row("mppi", 0, True, False, 1.0) | {"start_frame": 0}
+    assert videos.name_of(felt) == videos.name_of(plain).replace("00000000_", "00000000_tangible_")
 
 
 def test_video_worst_reruns_the_episode_and_renders_it(tmp_path: Path) -> None:

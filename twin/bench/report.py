@@ -142,15 +142,17 @@ def _pct(cell: dict[str, Any]) -> str:
 
 def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | None = None) -> str:
     """Table 1 as Markdown: a row per planner (rates in % with 95 % Wilson intervals over episodes)."""
-    head = [label for _, _, label in RATE_COLUMNS] + ["maxFB", "ms/step", "episodes"]
+    head = [label for _, _, label in RATE_COLUMNS] + ["maxFB", "ms/step", "No contact", "Knocked over", "episodes"]
     lines = [
         f"# UNIV benchmark{f' ({source})' if source else ''}",
         "",
         "Rates in % over the episodes that started, with 95 % Wilson intervals; collisions are centre distances at",
         "the dataset's 0.4 s instants (the paper's rule), success within 0.5 m of the goal with no such collision;",
         "maxFB is the largest robot/person path ratio in %; ms/step is the median of the episodes' median wall-clock",
-        "plan times on this machine (the paper's on an RTX 2080Ti)."
-        + (" Rows marked *paper* are Table 1 of the paper, as reported." if compare else ""),
+        "plan times on this machine (the paper's on an RTX 2080Ti). No contact: success with no robot geom ever",
+        "overlapping a person (counted with intangible people too); knocked over: people tipped the robot (tangible",
+        "people only)."
+        + (" Rows marked *paper* are Table 1 of the paper, as reported (intangible people)." if compare else ""),
         "",
         "| planner | " + " | ".join(head) + " |",
         "|---|" + "---|" * len(head),
@@ -160,12 +162,15 @@ def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | Non
         cells = [_pct(e[key]) for key, _, _ in RATE_COLUMNS]
         cells.append("–" if e["max_fb"] is None else f"{100 * e['max_fb']:.0f}")
         cells.append("–" if e["plan_ms_median"] is None else f"{e['plan_ms_median']:.1f}")
+        cells.append(_pct(e["success_no_contact"]))
+        cells.append(_pct(e["tipped_over"]) if e["tangible"] else "–")
         cells.append(f"{e['ran']}" + (f" ({e['cannot_start']} could not start)" if e["cannot_start"] else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-        ref = paper.row(e["planner"]) if compare and e["split"] == "test" else None  # the paper ran the test only
+        # the paper ran the test windows only, with intangible people
+        ref = paper.row(e["planner"]) if compare and e["split"] == "test" and not e["tangible"] else None
         if ref is not None:
             ref_cells = [f"{ref[col]:.1f}" for _, col, _ in RATE_COLUMNS]
-            ref_cells += [f"{ref['max_fb']:.0f}", f"{ref['runtime_ms']:.1f}", "412 x 10"]
+            ref_cells += [f"{ref['max_fb']:.0f}", f"{ref['runtime_ms']:.1f}", "–", "–", "412 x 10"]
             lines.append("| *paper* | " + " | ".join(ref_cells) + " |")
     lines += _forecast_table(table)
     return "\n".join(lines) + "\n"

@@ -35,39 +35,52 @@ def split_of_row(row: dict[str, Any]) -> str:
     return row.get("split") or split_of(row["file"])
 
 
+def group_of(row: dict[str, Any]) -> tuple[str, bool, str, str]:
+    """What one line of a table is over: the split, whether people were tangible, the planner and its
+    parameters' hash. Rows of one results file that differ in any of these are never pooled."""
+    return (split_of_row(row), bool(row.get("tangible", False)), row["planner"], row["params_sha256"])
+
+
 def short_label(row_or_entry: dict[str, Any]) -> str:
-    """A planner as plots name it: the name, its parameters' hash where it has parameters, the split
-    where it is not the test."""
+    """A planner as plots name it: the name, its parameters' hash where it has parameters, "tangible"
+    where people were, the split where it is not the test."""
     split = row_or_entry.get("split") or split_of_row(row_or_entry)
     params = row_or_entry.get("params")
     return (
         row_or_entry["planner"]
         + (f" {row_or_entry['params_sha256'][:8]}" if params else "")
+        + (" tangible" if row_or_entry.get("tangible") else "")
         + ("" if split == "test" else f" ({split})")
     )
 
 
 def label(entry: dict[str, Any], code: bool = False) -> str:
     """A summary entry's planner as tables name it: the name, its parameters as JSON (in backticks
-    with `code`, for Markdown), and the split where it is not the test."""
+    with `code`, for Markdown), "tangible people" where they were, and the split where it is not the test."""
     params = json.dumps(entry["params"], sort_keys=True) if entry["params"] else ""
     if params:
         params = f" `{params}`" if code else f" {params}"
-    return entry["planner"] + params + ("" if entry["split"] == "test" else f" ({entry['split']} windows)")
+    return (
+        entry["planner"]
+        + params
+        + (", tangible people" if entry.get("tangible") else "")
+        + ("" if entry["split"] == "test" else f" ({entry['split']} windows)")
+    )
 
 
 def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per split and planner (name and parameters' hash): counts, each rate as {k, n, rate, ci95}, maxFB, times.
 
     Keys are "<planner> <hash[:8]>" on the test split, "<planner> <hash[:8]> (tune)" on the tuning one."""
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
+    groups: dict[tuple[str, bool, str, str], list[dict[str, Any]]] = defaultdict(list)
     for row in rows:
-        groups[(split_of_row(row), row["planner"], row["params_sha256"])].append(row)
+        groups[group_of(row)].append(row)
     out = {}
-    for (split, name, params), group in sorted(groups.items()):
+    for (split, tangible, name, params), group in sorted(groups.items()):
         ran = [r for r in group if r["status"] == "ok"]
         entry: dict[str, Any] = {
             "split": split,
+            "tangible": tangible,
             "planner": name,
             "params_sha256": params,
             "params": group[0].get("params", {}),
@@ -85,13 +98,23 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
                 "rate": k / len(have) if have else None,
                 "ci95": list(wilson(k, len(have))) if have else None,
             }
+        # the paper's success with no physical contact on the way (a robot geom overlapping a person)
+        have = [r for r in ran if "person_contact" in r]
+        k = sum(bool(r["success"]) and not r["person_contact"] for r in have)
+        entry["success_no_contact"] = {
+            "k": k,
+            "n": len(have),
+            "rate": k / len(have) if have else None,
+            "ci95": list(wilson(k, len(have))) if have else None,
+        }
         entry["max_fb"] = max_fb(ran)
         times = [r["time_to_goal_05_s"] for r in ran if r["success"]]
         entry["time_to_goal_s_median"] = float(np.median(times)) if times else None
         plan = [r["plan_ms_p50"] for r in ran if r.get("plan_ms_p50") is not None]
         entry["plan_ms_median"] = float(np.median(plan)) if plan else None
         entry.update(_forecast_means(ran))
-        out[f"{name} {params[:8]}" + ("" if split == "test" else f" ({split})")] = entry
+        key = f"{name} {params[:8]}" + (" tangible" if tangible else "")
+        out[key + ("" if split == "test" else f" ({split})")] = entry
     return out
 
 
@@ -135,5 +158,10 @@ def lines(summary: dict[str, dict[str, Any]]) -> list[str]:
             f"{ms} ms/step"
             + ("" if e.get("pred_ade_m") is None else f", forecast ADE {e['pred_ade_m']:.2f} m")
             + ("" if e.get("pred_fde_m") is None else f" FDE {e['pred_fde_m']:.2f} m")
+            + (
+                f"; success without contact {pct(e['success_no_contact'])} %, knocked over {pct(e['tipped_over'])} %"
+                if e.get("tangible")
+                else ""
+            )
         )
     return out

@@ -12,15 +12,16 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from twin.bench.summary import split_of_row
+from twin.bench.summary import group_of, split_of_row
 
 
 def worst(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
-    """The k worst started episodes of each split and planner (and parameters), worst first, in name order."""
-    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    """The k worst started episodes of each table line (`summary.group_of`: split, tangible or not,
+    planner and parameters), worst first, in name order."""
+    groups: dict[tuple[str, bool, str, str], list[dict[str, Any]]] = {}
     for r in rows:
         if r.get("status") == "ok":
-            groups.setdefault((split_of_row(r), r["planner"], r["params_sha256"]), []).append(r)
+            groups.setdefault(group_of(r), []).append(r)
 
     def badness(r: dict[str, Any]) -> tuple:
         closest = r.get("min_dist_instants_m")
@@ -31,7 +32,8 @@ def worst(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
 
 def name_of(row: dict[str, Any]) -> str:
     stem = Path(row["file"]).stem
-    return f"{row['planner']}_{row['params_sha256'][:8]}_{stem}_{row['start_frame']}_rep{row['rep']}"
+    tangible = "_tangible" if row.get("tangible") else ""
+    return f"{row['planner']}_{row['params_sha256'][:8]}{tangible}_{stem}_{row['start_frame']}_rep{row['rep']}"
 
 
 def render(
