@@ -227,6 +227,7 @@ class _Compiler:
     def __init__(self) -> None:
         self.names: dict[str, str] = {}
         self.sources: list[str] = []
+        self._defaults: list[tuple[str, str]] = []  # (table name, function name)
         self.env: dict[str, Any] = {
             "_string": _string,
             "_primitive_array": _primitive_array,
@@ -251,14 +252,14 @@ class _Compiler:
             counter[0] += 1
             return f"v{counter[0]}"
 
-        def flush() -> None:
+        def flush(ind: str) -> None:
             if run:
                 table = f"_R{len(self.env)}"
                 self.env[table] = _run_table([t for t, _ in run])
-                lines.append(f"buf += {table}[(len(buf) - 4) & 7].pack({', '.join(e for _, e in run)})")
+                lines.append(f"{ind}buf += {table}[(len(buf) - 4) & 7].pack({', '.join(e for _, e in run)})")
                 run.clear()
 
-        def emit(message_type: str, src: str) -> None:
+        def emit(message_type: str, src: str, ind: str) -> None:
             message_fields = fields(message_type)
             if not message_fields:  # ROS 2's structure_needs_at_least_one_member
                 run.append(("uint8", "0"))
@@ -269,34 +270,39 @@ class _Compiler:
                     cast = "int" if _PRIMITIVES[f.type][0] not in "?fd" else ""
                     run.append((f.type, f"({f.default!r} if ({value} := {get}) is None else {cast}({value}))"))
                 elif f.array is None and f.type == "string":  # inline: a Marker has seven
-                    flush()
+                    flush(ind)
                     text = var()
-                    lines.append(f"{text} = {get}")
-                    lines.append(f"{text} = ({f.default!r} if {text} is None else str({text})).encode('utf-8')")
-                    lines.append(f"buf += _U32[(len(buf) - 4) & 7].pack(len({text}) + 1)")
-                    lines.append(f"buf += {text}")
-                    lines.append("buf += b'\\0'")
-                elif f.array is None:
+                    lines.append(f"{ind}{text} = {get}")
+                    lines.append(f"{ind}{text} = ({f.default!r} if {text} is None else str({text})).encode('utf-8')")
+                    lines.append(f"{ind}buf += _U32[(len(buf) - 4) & 7].pack(len({text}) + 1)")
+                    lines.append(f"{ind}buf += {text}")
+                    lines.append(f"{ind}buf += b'\\0'")
+                elif f.array is None:  # a message: absent (None or empty), its defaults' bytes at once
+                    flush(ind)
                     inner = var()
-                    lines.append(f"{inner} = {get} or _EMPTY")
-                    emit(f.type, inner)
+                    lines.append(f"{ind}{inner} = {get}")
+                    lines.append(f"{ind}if not {inner}:")
+                    lines.append(f"{ind}    buf += {self.defaults(f.type)}[(len(buf) - 4) & 7]")
+                    lines.append(f"{ind}else:")
+                    emit(f.type, inner, ind + "    ")
+                    flush(ind + "    ")
                 elif f.type in _PRIMITIVES or f.type == "string":
-                    flush()
+                    flush(ind)
                     values = var()
-                    lines.append(f"{values} = {get}")
+                    lines.append(f"{ind}{values} = {get}")
                     if f.array == 0:  # an empty sequence is its count alone
-                        lines.append(f"if {values} is None or len({values}) == 0:")
-                        lines.append("    buf += _U32[(len(buf) - 4) & 7].pack(0)")
-                        lines.append("else:")
-                        lines.append(f"    _primitive_array(buf, {values}, {f.type!r}, 0)")
+                        lines.append(f"{ind}if {values} is None or len({values}) == 0:")
+                        lines.append(f"{ind}    buf += _U32[(len(buf) - 4) & 7].pack(0)")
+                        lines.append(f"{ind}else:")
+                        lines.append(f"{ind}    _primitive_array(buf, {values}, {f.type!r}, 0)")
                     else:
-                        lines.append(f"_primitive_array(buf, {values}, {f.type!r}, {f.array})")
+                        lines.append(f"{ind}_primitive_array(buf, {values}, {f.type!r}, {f.array})")
                 else:
-                    flush()
-                    lines.append(f"{self.sequence(f.type, f.array)}(buf, {get})")
+                    flush(ind)
+                    lines.append(f"{ind}{self.sequence(f.type, f.array)}(buf, {get})")
 
-        emit(type_name, "m")
-        flush()
+        emit(type_name, "m", "")
+        flush("")
         body = "\n".join(f"    {line}" for line in lines) or "    pass"
         return f"def {name}(buf, m):\n{body}\n"
 
@@ -329,9 +335,25 @@ class _Compiler:
             self.sources.append(f"def {name}(buf, items):\n{body}\n")
         return self.names[key]
 
+    def defaults(self, type_name: str) -> str:
+        """The name of the table, by starting offset mod 8, of the bytes of an empty `type_name` message
+        (filled in by `compile`, from that type's own function)."""
+        key = f"{type_name}()"
+        if key not in self.names:
+            self.names[key] = f"_D{len(self.names)}"
+            self._defaults.append((self.names[key], self.function(type_name)))
+        return self.names[key]
+
     def compile(self) -> dict[str, Any]:
         self.env["_EMPTY"] = {}
         exec(compile("\n".join(self.sources), "<twin.cdr>", "exec"), self.env)  # the source written above
+        for table, function in self._defaults:
+            rows = []
+            for start in range(8):
+                buf = bytearray(HEADER + b"\0" * start)
+                self.env[function](buf, {})
+                rows.append(bytes(buf[len(HEADER) + start :]))
+            self.env[table] = tuple(rows)
         return self.env
 
 
