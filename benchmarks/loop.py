@@ -1,12 +1,16 @@
 """Simulation speed: the full control loop without a planner vs a bare mj_step loop; lidar scan cost.
 
 Prints one JSON object. Medians over repeats; the ratio is measured in the same run on the same
-model, so it is comparable across machines. Run: `.venv/bin/python benchmarks/loop.py`.
+model, so it is comparable across machines. Two scenes: 10 people standing on a ring (synthetic), and
+the real workload, a UNIV window (`scenarios/univ_students003.yaml`, about 50 people on stage of 110
+replayed; needs TWIN_DATA, else left out), each with a planner that always commands the same (the
+twin's own loop cost: physics, people, lidar, observation, metrics). Run: `.venv/bin/python benchmarks/loop.py`.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import platform
 import statistics
 import sys
@@ -14,8 +18,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import mujoco
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as `twin run` has it (twin/cli.py), before numpy loads
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -23,6 +29,7 @@ import planner.api as papi  # noqa: E402
 from twin import scenario  # noqa: E402
 from twin.episode import Episode  # noqa: E402
 
+REPO = Path(__file__).resolve().parent.parent
 REPEATS = 5
 SIM_S = 10.0
 
@@ -58,11 +65,38 @@ people: {{file: ring.txt, tangible: false}}
     return path
 
 
-def _episode(path: Path) -> Episode:
+def _episode(path: Path, seconds: float | None = None) -> Episode:
     sc, p = scenario.load(path)
-    ep = Episode.build(sc, p, None)
+    if seconds is not None:
+        sc = sc.model_copy(update={"timeout_s": seconds})
+    ep = Episode.build(sc, p, scenario.data_dir_of(None))
     ep.planner = Idle()
     return ep
+
+
+def _loop_over_bare(path: Path, seconds: float | None = None) -> dict[str, float]:
+    """The episode loop's time against bare mj_step on the same model and the same number of steps."""
+    loop_s, bare_s = [], []
+    for _ in range(REPEATS):
+        ep = _episode(path, seconds)
+        t0 = time.perf_counter()
+        ep.run()
+        loop_s.append(time.perf_counter() - t0)
+        ep = _episode(path, seconds)
+        m, d = ep.world.model, ep.world.data
+        n = int(round(ep.scenario.timeout_s / m.opt.timestep)) + ep.scenario.physics.substeps
+        d.ctrl[:] = 5.0
+        t0 = time.perf_counter()
+        for _ in range(n):
+            mujoco.mj_step(m, d)
+        bare_s.append(time.perf_counter() - t0)
+    steps = int(round(ep.scenario.timeout_s / m.opt.timestep))
+    return {
+        "loop_physics_steps_per_s": steps / statistics.median(loop_s),
+        "bare_mj_step_per_s": n / statistics.median(bare_s),
+        "loop_over_bare_time_ratio": statistics.median(loop_s) / statistics.median(bare_s) * n / steps,
+        "loop_realtime_factor": ep.scenario.timeout_s / statistics.median(loop_s),
+    }
 
 
 def main() -> None:
@@ -74,26 +108,10 @@ def main() -> None:
         "sim_s": SIM_S,
     }
     with tempfile.TemporaryDirectory() as tmp:
-        path = _crowd(Path(tmp), 10, SIM_S)
-        loop_s, bare_s = [], []
-        for _ in range(REPEATS):
-            ep = _episode(path)
-            t0 = time.perf_counter()
-            ep.run()
-            loop_s.append(time.perf_counter() - t0)
-            ep = _episode(path)
-            m, d = ep.world.model, ep.world.data
-            n = int(round(SIM_S / m.opt.timestep)) + ep.scenario.physics.substeps
-            d.ctrl[:] = 5.0
-            t0 = time.perf_counter()
-            for _ in range(n):
-                mujoco.mj_step(m, d)
-            bare_s.append(time.perf_counter() - t0)
-        steps = int(round(SIM_S / m.opt.timestep))
-        out["loop_physics_steps_per_s"] = steps / statistics.median(loop_s)
-        out["bare_mj_step_per_s"] = n / statistics.median(bare_s)
-        out["loop_over_bare_time_ratio"] = statistics.median(loop_s) / statistics.median(bare_s) * n / steps
-        out["loop_realtime_factor"] = SIM_S / statistics.median(loop_s)
+        out.update(_loop_over_bare(_crowd(Path(tmp), 10, SIM_S)))
+        if scenario.data_dir_of(None) is not None:
+            univ = _loop_over_bare(REPO / "scenarios" / "univ_students003.yaml", SIM_S)
+            out.update({f"univ_{k}": v for k, v in univ.items()})
 
         for n_people in (10, 30):
             ep = _episode(_crowd(Path(tmp), n_people, 2.0))
