@@ -145,3 +145,14 @@ def test_video_worst_reruns_the_episode_and_renders_it(tmp_path: Path) -> None:
     video = tmp_path / "r" / "videos" / f"{videos.name_of(row)}.mp4"
     frames = iio.imread(video, index=None)
     assert frames.shape == (41, 480, 640, 3)  # floor(2.0 s x 20 fps) + 1 frames
+
+
+def test_the_papers_rows_are_keyed_by_the_twins_planner_names_where_it_has_them() -> None:
+    # a paper row under its own spelling would never be found for the twin's planner of that name
+    from planner import registry
+
+    names = set(registry.names())
+    for key in paper.TABLE_1:
+        assert key in names or key.lower() not in names, key
+    assert paper.row("mppi-nar-nsi")["success"] == 88.5 and paper.row("cem-hybrid-st")["coll21"] == 9.3
+    assert paper.row("mppi-nar-st")["success"] == 82.9 and paper.row("CEM-Hybrid-L")["success"] == 87.0
