@@ -74,17 +74,17 @@ def test_tangible_rows_are_a_line_of_their_own_with_contact_and_knock_overs(tmp_
     rows = [_row("mppi-nar", i, True, False, 1.0) for i in range(4)]
     tangible = [_row("mppi-nar", i, i < 3, False, 1.0) for i in range(4)]
     for i, r in enumerate(tangible):
-        r.update(tangible=True, person_contact=i in (1, 2), tipped_over=i == 3)
+        r.update(tangible=True, person_contact=i == 1, tipped_over=i == 3)
     results = tmp_path / "results.jsonl"
     results.write_text("".join(json.dumps(r) + "\n" for r in rows + tangible))
     assert cli.main(["bench", "report", str(results), "--out", str(tmp_path / "report")]) == 0
     lines = [line for line in (tmp_path / "report" / "table.md").read_text().splitlines() if line.startswith("| ")]
     names = [line.split(" | ")[0] for line in lines[1:]]
     assert names == ["| mppi-nar", "| *paper*", "| mppi-nar, tangible people"]
-    # tangible: 3 of 4 succeed, 2 of them touched someone: 1 of 4 without contact; 1 of 4 knocked over
-    # Wilson 95 % for 1/4: 0.046, 0.699
+    # tangible: 3 of 4 succeed, 1 of them touched someone: 2 of 4 without contact; 1 of 4 knocked over
+    # Wilson 95 % for 2/4: 0.5 -+ 1.96 sqrt(0.0625 + 0.0600) / 1.9604 = 0.150, 0.850; for 1/4: 0.046, 0.699
     assert lines[3].startswith("| mppi-nar, tangible people | 75.0 [")
-    assert lines[3].endswith("| 25.0 [4.6–69.9] | 25.0 [4.6–69.9] | 4 |")
+    assert lines[3].endswith("| 50.0 [15.0–85.0] | 25.0 [4.6–69.9] | 4 |")
     assert lines[1].endswith("| 100.0 [51.0–100.0] | – | 4 |")
     summary = json.loads((tmp_path / "report" / "summary.json").read_text())
     assert sorted((e["tangible"], e["ran"]) for e in summary.values()) == [(False, 4), (True, 4)]
@@ -156,3 +156,15 @@ def test_the_papers_rows_are_keyed_by_the_twins_planner_names_where_it_has_them(
         assert key in names or key.lower() not in names, key
     assert paper.row("mppi-nar-nsi")["success"] == 88.5 and paper.row("cem-hybrid-st")["coll21"] == 9.3
     assert paper.row("mppi-nar-st")["success"] == 82.9 and paper.row("CEM-Hybrid-L")["success"] == 87.0
+
+
+def test_the_rates_plot_asks_for_the_papers_marks_beside_intangible_test_lines_only(monkeypatch) -> None:
+    from twin.bench import report, summary
+
+    rows = [_row("mppi-nar", i, True, False, 1.0) | {"tangible": True, "tipped_over": False} for i in range(3)]
+    asked: list[str] = []
+    monkeypatch.setattr(report.paper, "row", lambda name: asked.append(name))
+    report._rates_png(summary.summarize(rows), compare=True)
+    assert asked == []
+    report._rates_png(summary.summarize([_row("mppi-nar", i, True, False, 1.0) for i in range(3)]), compare=True)
+    assert asked and set(asked) == {"mppi-nar"}

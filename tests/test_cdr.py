@@ -196,3 +196,31 @@ def test_an_array_of_float64_messages_after_a_bool_is_padded_as_a_list_would_be(
         arrays = {"texture": {"data": data}, "uv_coordinates": uv}
         enc = cdr.encoder("visualization_msgs/Marker")
         assert enc(arrays) == enc(listed) == _theirs("visualization_msgs/Marker")(listed), data
+
+
+def test_integer_arrays_convert_exactly_and_nan_is_refused() -> None:
+    # numpy would make a float64 array of a mix (or of uint64 values beyond int64) and round or wrap it
+    assert cdr._numbers([2**64 - 1, 1], "uint64").tolist() == [2**64 - 1, 1]
+    assert cdr._numbers([2**63 - 1, 0.0], "int64").tolist() == [2**63 - 1, 0]
+    assert cdr._numbers([2**62 + 1, 0.5], "int64").tolist() == [2**62 + 1, 0]
+    assert cdr._numbers(np.array([1.9, -1.9]), "int32").tolist() == [1, -1]  # int() truncates
+    with pytest.raises(ValueError, match="NaN"):
+        cdr.encoder("sensor_msgs/CompressedImage")({"data": [1.0, math.nan]})
+    with pytest.raises(OverflowError, match="uint64"):
+        cdr._numbers([2**64], "uint64")
+
+
+def test_float_rows_beyond_float32_and_bools_from_any_array() -> None:
+    with pytest.raises(OverflowError, match="ColorRGBA"):
+        cdr.encoder("visualization_msgs/Marker")({"colors": np.array([[1e39, 0.0, 0.0, 1.0]])})
+    # a bool field given a uint8 array holds truth values, 0 or 1, as mcap_ros2 writes bool(value)
+    assert cdr._numbers(np.array([0, 2, 1], dtype=np.uint8), "bool").tolist() == [0, 1, 1]
+    assert cdr._numbers([None, 3, 0], "bool").tolist() == [0, 1, 0]
+
+
+def test_defaults_are_read_as_rosidl_reads_them() -> None:
+    assert cdr._default("bool", "1") is True and cdr._default("bool", "True") is True
+    assert cdr._default("bool", "0") is False
+    assert cdr._default("string", '"q"') == "q" and cdr._default("string", "'q'") == "q"
+    assert cdr._default("string", "\"'q'\"") == "'q'"  # one pair of quotes, as mcap_ros2
+    assert cdr._default("float64", "1") == 1.0 and cdr._default("int32", "0x10") == 16

@@ -86,12 +86,16 @@ class Field:
 
 
 def _default(type_name: str, text: str | None) -> Any:
+    """A field's default from its definition's text, read as rosidl reads it (one pair of quotes
+    around a string; `true` or 1 for a bool)."""
     if type_name == "string":
-        return "" if text is None else text.strip("'\"")
+        if text is None:
+            return ""
+        return text[1:-1] if len(text) >= 2 and text[0] == text[-1] and text[0] in "'\"" else text
     if text is None:
         return False if type_name == "bool" else 0.0 if type_name.startswith("float") else 0
     if type_name == "bool":
-        return text.lower() == "true"
+        return text.lower() in ("true", "1")
     return float(text) if type_name.startswith("float") else int(text, 0)
 
 
@@ -171,25 +175,40 @@ def _numbers(values: Any, type_name: str) -> np.ndarray:
             raise ValueError(f"bytes given for a {type_name}[] field (only uint8[] and byte[] take bytes)")
         return np.frombuffer(values, dtype=np.uint8)
     dtype = np.dtype(_DTYPES[type_name])
+    if type_name == "bool":  # truth values, whatever the array's type
+        return (
+            (np.asarray(values if isinstance(values, np.ndarray) else [v or False for v in values]) != 0)
+            .view(np.uint8)
+            .reshape(-1)
+        )
     if isinstance(values, np.ndarray) and values.dtype == dtype:
         return values.reshape(-1)
-    if not isinstance(values, np.ndarray):
-        values = [0 if v is None else v for v in values]
-    if type_name == "bool":
-        return np.asarray(values, dtype=bool).reshape(-1).view(np.uint8)
     if dtype.kind == "f":
-        wide = np.asarray(values, dtype=np.float64).reshape(-1)
-        with np.errstate(over="ignore"):  # an overflow is reported below, by name
-            out = wide.astype(dtype)
-        if np.any(np.isinf(out) & np.isfinite(wide)):
-            raise OverflowError(f"a value of a {type_name}[] field is beyond the range of {type_name}")
-        return out
-    wide = np.asarray(values)
-    wide = (np.trunc(wide) if wide.dtype.kind == "f" else wide).reshape(-1)
+        if not isinstance(values, np.ndarray):
+            values = [0.0 if v is None else v for v in values]
+        return _float_array(np.asarray(values, dtype=np.float64).reshape(-1), f"{type_name}[]", dtype)
+    # integers exactly, as Python's int() converts each value (a float truncated, NaN refused), so that
+    # numpy never picks a float type for a mix and rounds a 64-bit value
+    if isinstance(values, np.ndarray) and values.dtype.kind in "iu":
+        exact = values.reshape(-1).tolist()
+    else:
+        exact = [
+            0 if v is None else int(v)
+            for v in (values.reshape(-1).tolist() if isinstance(values, np.ndarray) else values)
+        ]
     info = np.iinfo(dtype)
-    if len(wide) and (wide.min() < info.min or wide.max() > info.max):
+    if exact and (min(exact) < info.min or max(exact) > info.max):
         raise OverflowError(f"a value of a {type_name}[] field is beyond the range of {type_name}")
-    return wide.astype(dtype)
+    return np.array(exact, dtype=dtype)
+
+
+def _float_array(wide: np.ndarray, type_name: str, dtype: np.dtype) -> np.ndarray:
+    """float64 values as `dtype`, refusing a finite value that does not fit (float32's range)."""
+    with np.errstate(over="ignore"):  # an overflow is reported below, by name
+        out = wide.astype(dtype)
+    if np.any(np.isinf(out) & np.isfinite(wide)):
+        raise OverflowError(f"a value of a {type_name} field is beyond the range of its {dtype.name}")
+    return out
 
 
 def _primitive_array(buf: bytearray, values: Any, type_name: str, size: int) -> None:
@@ -218,7 +237,9 @@ def _flat_rows(items: np.ndarray, type_name: str, width: int, dtype: str) -> np.
     """An (N, width) array for a sequence of `type_name` messages, or ValueError for another shape."""
     if items.ndim != 2 or items.shape[1] != width:
         raise ValueError(f"an array for a {type_name}[] field must have shape (N, {width}), got {items.shape}")
-    return np.ascontiguousarray(items, dtype=dtype)
+    if items.dtype == np.dtype(dtype):
+        return np.ascontiguousarray(items)
+    return _float_array(np.asarray(items, dtype=np.float64), f"{type_name}[]", np.dtype(dtype))
 
 
 class _Compiler:
@@ -315,7 +336,7 @@ class _Compiler:
             element = self.function(type_name)
             flat = _flat_type(type_name)
             lines = ["items = () if items is None else items"]
-            if flat is not None and not size:  # a sequence as an (N, F) array of the one primitive, at once
+            if flat is not None and flat.startswith("float") and not size:  # (N, F) floats, at once
                 width, dtype, align = _leaf_count(type_name), _DTYPES[flat], min(_PRIMITIVES[flat][1], 8)
                 lines += [
                     "if isinstance(items, np.ndarray):",

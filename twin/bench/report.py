@@ -243,7 +243,7 @@ def _rates_png(table: dict[str, dict[str, Any]], compare: bool) -> bytes:
                 capsize=4,
                 label="twin (95 % CI)" if i == 0 else None,
             )
-            ref = paper.row(e["planner"]) if compare and e["split"] == "test" else None
+            ref = paper.row(e["planner"]) if compare and e["split"] == "test" and not e["tangible"] else None
             if ref is not None:
                 ax.plot([i], [ref[col]], "x", color="tab:red", markersize=9, label="paper" if i == 0 else None)
         ax.set_title(label)

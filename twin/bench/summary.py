@@ -71,7 +71,8 @@ def label(entry: dict[str, Any], code: bool = False) -> str:
 def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per split and planner (name and parameters' hash): counts, each rate as {k, n, rate, ci95}, maxFB, times.
 
-    Keys are "<planner> <hash[:8]>" on the test split, "<planner> <hash[:8]> (tune)" on the tuning one."""
+    Keys are "<planner> <hash[:8]>" on the test split, "<planner> <hash[:8]> (tune)" on the tuning one, with
+    " tangible" after the hash for tangible people (`group_of`)."""
     groups: dict[tuple[str, bool, str, str], list[dict[str, Any]]] = defaultdict(list)
     for row in rows:
         groups[group_of(row)].append(row)
@@ -98,7 +99,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
                 "rate": k / len(have) if have else None,
                 "ci95": list(wilson(k, len(have))) if have else None,
             }
-        # the paper's success with no physical contact on the way (a robot geom overlapping a person)
+        # the paper's success and no physical contact in the whole episode (a robot geom overlapping a person)
         have = [r for r in ran if "person_contact" in r]
         k = sum(bool(r["success"]) and not r["person_contact"] for r in have)
         entry["success_no_contact"] = {
