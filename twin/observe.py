@@ -1,7 +1,9 @@
 """The only place observations are built: twin state -> `planner.api.Observation`.
 
 People are tracked perfectly (positions from the replay, no detector model) but only within
-`tracking_range_m` of the robot, and only while they are in the recording. Their history is
+`tracking_range_m` of the robot, and only while they are in the recording. Their velocity is the one
+a tracker has by then (`PeopleReplay.states`): at a dataset sample, the segment arriving there, not the
+one leaving it, which would tell a planner where the person turns before they turn. Their history is
 sampled at `history_dt_s` back from now, whatever the control period, so a planner trained on
 0.4 s data sees 0.4 s data; samples from before a person was seen are zero and invalid (the
 paper pads short histories with zeros).
