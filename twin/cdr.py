@@ -55,21 +55,8 @@ _PRIMITIVES: dict[str, tuple[str, int]] = {
     "float32": ("f", 4),
     "float64": ("d", 8),
 }
-_DTYPES = {
-    "bool": np.uint8,
-    "byte": np.uint8,
-    "char": np.int8,
-    "int8": np.int8,
-    "uint8": np.uint8,
-    "int16": "<i2",
-    "uint16": "<u2",
-    "int32": "<i4",
-    "uint32": "<u4",
-    "int64": "<i8",
-    "uint64": "<u8",
-    "float32": "<f4",
-    "float64": "<f8",
-}
+# the same little-endian layouts as numpy dtypes (a bool array is written as its bytes 0/1)
+_DTYPES = {name: "<u1" if name == "bool" else "<" + code for name, (code, _) in _PRIMITIVES.items()}
 _FIELD = re.compile(
     r"^(?P<type>[A-Za-z0-9_/]+)(?:\[(?P<size>\d*)\])?\s+(?P<name>[A-Za-z0-9_]+)(?:\s+(?P<default>\S.*))?$"
 )
