@@ -140,6 +140,14 @@ def _pct(cell: dict[str, Any]) -> str:
     return f"{100 * cell['rate']:.1f} [{100 * low:.1f}–{100 * high:.1f}]"
 
 
+def _paper_row(entry: dict[str, Any], compare: bool) -> dict[str, float] | None:
+    """The paper's row to set beside a table line: only for test lines with intangible people, the
+    paper's protocol; None where it has no such planner or `compare` is off."""
+    if not compare or entry["split"] != "test" or entry["tangible"]:
+        return None
+    return paper.row(entry["planner"])
+
+
 def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | None = None) -> str:
     """Table 1 as Markdown: a row per planner (rates in % with 95 % Wilson intervals over episodes)."""
     head = [label for _, _, label in RATE_COLUMNS] + ["maxFB", "ms/step", "No contact", "Knocked over", "episodes"]
@@ -166,8 +174,7 @@ def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | Non
         cells.append(_pct(e["tipped_over"]) if e["tangible"] else "–")
         cells.append(f"{e['ran']}" + (f" ({e['cannot_start']} could not start)" if e["cannot_start"] else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-        # the paper ran the test windows only, with intangible people
-        ref = paper.row(e["planner"]) if compare and e["split"] == "test" and not e["tangible"] else None
+        ref = _paper_row(e, compare)
         if ref is not None:
             ref_cells = [f"{ref[col]:.1f}" for _, col, _ in RATE_COLUMNS]
             ref_cells += [f"{ref['max_fb']:.0f}", f"{ref['runtime_ms']:.1f}", "–", "–", "412 x 10"]
@@ -243,7 +250,7 @@ def _rates_png(table: dict[str, dict[str, Any]], compare: bool) -> bytes:
                 capsize=4,
                 label="twin (95 % CI)" if i == 0 else None,
             )
-            ref = paper.row(e["planner"]) if compare and e["split"] == "test" and not e["tangible"] else None
+            ref = _paper_row(e, compare)
             if ref is not None:
                 ax.plot([i], [ref[col]], "x", color="tab:red", markersize=9, label="paper" if i == 0 else None)
         ax.set_title(label)

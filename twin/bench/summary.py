@@ -91,23 +91,9 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "physics_error": sum(r["status"] == "physics_error" for r in group),
         }
         for key in RATES:
-            have = [r for r in ran if key in r]  # a column added later is over the rows that have it
-            k = sum(bool(r[key]) for r in have)
-            entry[key] = {
-                "k": k,
-                "n": len(have),
-                "rate": k / len(have) if have else None,
-                "ci95": list(wilson(k, len(have))) if have else None,
-            }
+            entry[key] = _rate(ran, key, lambda r, key=key: bool(r[key]))
         # the paper's success and no physical contact in the whole episode (a robot geom overlapping a person)
-        have = [r for r in ran if "person_contact" in r]
-        k = sum(bool(r["success"]) and not r["person_contact"] for r in have)
-        entry["success_no_contact"] = {
-            "k": k,
-            "n": len(have),
-            "rate": k / len(have) if have else None,
-            "ci95": list(wilson(k, len(have))) if have else None,
-        }
+        entry["success_no_contact"] = _rate(ran, "person_contact", lambda r: r["success"] and not r["person_contact"])
         entry["max_fb"] = max_fb(ran)
         times = [r["time_to_goal_05_s"] for r in ran if r["success"]]
         entry["time_to_goal_s_median"] = float(np.median(times)) if times else None
@@ -117,6 +103,19 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         key = f"{name} {params[:8]}" + (" tangible" if tangible else "")
         out[key + ("" if split == "test" else f" ({split})")] = entry
     return out
+
+
+def _rate(ran: list[dict[str, Any]], column: str, counts: Any) -> dict[str, Any]:
+    """{k, n, rate, ci95} of the rows for which `counts(row)` holds, over the rows that have `column` (a
+    column added later is over the rows written since)."""
+    have = [r for r in ran if column in r]
+    k = sum(bool(counts(r)) for r in have)
+    return {
+        "k": k,
+        "n": len(have),
+        "rate": k / len(have) if have else None,
+        "ci95": list(wilson(k, len(have))) if have else None,
+    }
 
 
 def _forecast_means(ran: list[dict[str, Any]]) -> dict[str, float | None]:
