@@ -166,6 +166,14 @@ def joint_history(scene: PeopleScene) -> tuple[torch.Tensor, torch.Tensor]:
     return hist, valid
 
 
+def joint_velocity(scene: PeopleScene) -> torch.Tensor:
+    """(1 + H, 2) world m/s: the robot's velocity now (v along its heading) and the people's tracked
+    velocities, in `joint_history`'s order; read by a NIAR with `velocity_input`."""
+    v, yaw = scene.robot_velocity[0], scene.robot_state[2]
+    robot = torch.stack([v * torch.cos(yaw), v * torch.sin(yaw)]).to(scene.velocity.dtype)
+    return torch.cat([robot[None], scene.velocity], dim=0)
+
+
 def plan_steps(start_xy: torch.Tensor, plans_xy: torch.Tensor) -> torch.Tensor:
     """(K, T, 2) world displacements of each plan's steps, from (2,) the start and (K, T, 2) positions."""
     prev = torch.cat([start_xy.expand(plans_xy.shape[0], 1, 2), plans_xy[:, :-1]], dim=1)
@@ -243,7 +251,9 @@ class NARPredictor(_LearnedPredictor):
         hist, valid = joint_history(scene)
         self._hist, self._valid = hist, valid
         self._scene = self.model.encode_scene(hist, valid)
-        self._goals = self._begin_goals(scene, self.goal_model.encode_scene(hist, valid))
+        self._goals = self._begin_goals(
+            scene, self.goal_model.encode_scene(hist, valid, velocity=joint_velocity(scene))
+        )
         self._unconditioned = None
         self._fixed_mask = torch.zeros(1 + scene.count, dtype=torch.bool)
         self._fixed_mask[0] = True
@@ -325,9 +335,10 @@ class _NIARForecast(_LearnedPredictor):
         to it), so that the robot agent's conditionals (phi3) come from the same pass.
         """
         hist, valid = joint_history(scene)
+        vel = joint_velocity(scene)
         self._start = scene.robot_state[:2]
-        niar_scene = self._encode(self.niar, hist, valid)
-        goal_scene = niar_scene if self.goal_model is self.niar else self._encode(self.goal_model, hist, valid)
+        niar_scene = self._encode(self.niar, hist, valid, vel)
+        goal_scene = niar_scene if self.goal_model is self.niar else self._encode(self.goal_model, hist, valid, vel)
         self._goals = self._begin_goals(scene, goal_scene)
         goal_local = common.to_frames((self._goals - niar_scene.origin)[:, None], niar_scene.rot)[:, 0]  # (A, 2)
         self._cond = self.niar.conditioning(niar_scene.context, goal_local)  # (A, d)
@@ -343,13 +354,13 @@ class _NIARForecast(_LearnedPredictor):
         self._forecast = self._joint[:, 1:]
         return hist, valid, niar_scene
 
-    def _encode(self, model: NIAR, hist: torch.Tensor, valid: torch.Tensor) -> NIARScene:
+    def _encode(self, model: NIAR, hist: torch.Tensor, valid: torch.Tensor, vel: torch.Tensor) -> NIARScene:
         """The joint scene's encoding; without `people_see_robot`, the people's rows are those of the
         people encoded alone (each agent's origin and frame are its own history's either way)."""
-        joint = model.encode_scene(hist, valid)
+        joint = model.encode_scene(hist, valid, velocity=vel)
         if self.params.people_see_robot or hist.shape[0] < 2:
             return joint
-        alone = model.encode_scene(hist[1:], valid[1:])
+        alone = model.encode_scene(hist[1:], valid[1:], velocity=vel[1:])
         return NIARScene(joint.origin, joint.rot, torch.cat([joint.context[:1], alone.context]))
 
     @torch.no_grad()

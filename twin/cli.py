@@ -138,6 +138,12 @@ def main(argv: list[str] | None = None) -> int:
         help="weight of the most-likely trajectory's ADE in the loss (default: the model's, as --steps)",
     )
     train_p.add_argument(
+        "--tracked-velocity",
+        action="store_true",
+        help="NIAR: also read the people's tracked velocities, trained on windows at every 0.1 s phase "
+        "of the 0.4 s step (planner.models.data)",
+    )
+    train_p.add_argument(
         "--max-windows",
         type=int,
         default=None,
@@ -549,12 +555,14 @@ def _train(args: argparse.Namespace) -> int:
             eval_every=args.eval_every,
             goal_noise_m=args.goal_noise,
             ml_weight=args.ml_weight,
+            tracked_velocity=args.tracked_velocity,
         )
         if args.resume:  # a weights file, a corrupt one or other settings: said before the data is read
             train.read_checkpoint(checkpoint, cfg)
         d, split = _dataset_split(args.data_dir)
         started = time.perf_counter()
-        train_w, val_w = data.load_windows(split.train), data.load_windows(split.val)
+        grid = cfg.windows_grid_s
+        train_w, val_w = data.load_windows(split.train, grid_s=grid), data.load_windows(split.val, grid_s=grid)
     except (ValueError, scenario_mod.DataDirError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -576,6 +584,7 @@ def _train(args: argparse.Namespace) -> int:
             "train_windows": len(train_w),
             "val_windows": len(val_w),
             "max_windows": args.max_windows,
+            "grid_s": cfg.windows_grid_s,
         },
         "command": "twin " + " ".join(shlex.quote(a) for a in args.argv),
     }

@@ -10,13 +10,14 @@ forecasts compared, each over 12 steps of 0.4 s from the instant t, against the 
   segment arriving there, between samples the current one (what a tracker that differentiates the
   last 0.1 s of motion measures; `twin.people.PeopleReplay.states`);
 - `cv_history`: constant velocity from the last 0.4 s of the history, the displacement the models see;
-- `niar`: the shipped NIAR, goal-free, most likely (z = 0), on the 8 history samples t - 0.4 k of
-  everyone on stage (its neighbours the 5 nearest within 5 m, as in training).
+- `niar`: a NIAR (`--weights`, default the shipped one), goal-free, most likely (z = 0), on the 8
+  history samples t - 0.4 k of everyone on stage (its neighbours the 5 nearest within 5 m, as in
+  training), and, for a NIAR with `velocity_input`, their tracked velocities.
 Scored: in each 0.4 s step, the people on stage over the whole history, at t - 0.1 s and over the
 whole horizon at all four of its phases (the same people at every phase). ADE in m, means per phase
 and over all. Files must be on 0.4 s steps (not biwi_eth).
 Prints one JSON object (benchmarks/tuning/forecast_phases.json).
-Run: `TWIN_DATA=... .venv/bin/python benchmarks/tuning/forecast_phases.py [--stride N]`.
+Run: `TWIN_DATA=... .venv/bin/python benchmarks/tuning/forecast_phases.py [--stride N] [--weights PATH]`.
 """
 
 from __future__ import annotations
@@ -29,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
 
 from planner.learned import default_weights  # noqa: E402
 from planner.models.niar import NIAR  # noqa: E402
@@ -70,11 +72,12 @@ def file_errors(path: Path, niar: NIAR, stride: int) -> dict[str, list[list[floa
             if not scored.any():
                 break
             hist = torch.tensor(np.where(seen[:, on, None], xy[:, on], 0.0).transpose(1, 0, 2), dtype=torch.float32)
+            vel_tracked = replay.states(np.array([t]))[1][0]
             with torch.no_grad():
-                scene = niar.encode_scene(hist, torch.tensor(seen[:, on].T))
+                velocity = torch.tensor(vel_tracked[on], dtype=torch.float32)
+                scene = niar.encode_scene(hist, torch.tensor(seen[:, on].T), velocity=velocity)
                 mode, _ = niar.sample_scene(scene, None, torch.zeros(1, HORIZON, len(on), 2))
             mode = mode[0].numpy().transpose(1, 0, 2)  # (A, T, 2), rows as `on`
-            vel_tracked = replay.states(np.array([t]))[1][0]
             vel_leaving = replay.state(t).vel
             for a, p in enumerate(on):
                 if not scored[p]:
@@ -95,14 +98,17 @@ def file_errors(path: Path, niar: NIAR, stride: int) -> dict[str, list[list[floa
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stride", type=int, default=2, help="every N-th 0.4 s step of each file (default 2)")
+    parser.add_argument("--weights", type=Path, default=None, help="NIAR weights (default: the shipped ones)")
     args = parser.parse_args()
     data = scenario.data_dir_of(None)
     if data is None:
         sys.exit("forecast_phases.py needs TWIN_DATA (the ETH/UCY directory)")
     torch.set_num_threads(1)
-    niar = NIAR.load(default_weights("niar"))
+    weights = args.weights or default_weights("niar")
+    niar = NIAR.load(weights)
     total = {k: [[] for _ in range(4)] for k in FORECASTS}
-    out: dict[str, object] = {"stride": args.stride, "weights": "planner/weights/niar.pt", "files": {}}
+    shown = weights.resolve().relative_to(REPO) if weights.resolve().is_relative_to(REPO) else weights
+    out: dict[str, object] = {"stride": args.stride, "weights": str(shown), "files": {}}
     for rel in TUNE_FILES:
         errors = file_errors(data / rel, niar, args.stride)
         out["files"][rel] = {  # type: ignore[index]

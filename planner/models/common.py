@@ -48,15 +48,24 @@ def rotations(yaw: torch.Tensor) -> torch.Tensor:
     return torch.stack([torch.stack([c, s], -1), torch.stack([-s, c], -1)], -2)
 
 
-def history_features(hist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+def history_features(
+    hist: torch.Tensor, valid: torch.Tensor, velocity_step: torch.Tensor | None = None
+) -> torch.Tensor:
     """(N, O, 5) encoder tokens: scaled position, scaled displacement from the previous sample, valid flag.
 
-    hist (N, O, 2) in the agent's frame, zero where invalid; valid (N, O) bool.
+    hist (N, O, 2) in the agent's frame, zero where invalid; valid (N, O) bool. With velocity_step
+    (N, 2), the tracked velocity times the model step (m), the tokens are (N, O, 7): that step,
+    scaled, on the newest token and zero on the others.
     """
     prev_ok = torch.cat([torch.zeros_like(valid[:, :1]), valid[:, :-1]], 1) & valid
     step = torch.cat([torch.zeros_like(hist[:, :1]), hist[:, 1:] - hist[:, :-1]], 1)
     step = torch.where(prev_ok[..., None], step, torch.zeros_like(step))
-    return torch.cat([hist * POS_SCALE, step * STEP_SCALE, valid[..., None].to(hist.dtype)], -1)
+    parts = [hist * POS_SCALE, step * STEP_SCALE, valid[..., None].to(hist.dtype)]
+    if velocity_step is not None:
+        now = torch.zeros_like(hist)
+        now[:, -1] = velocity_step * STEP_SCALE
+        parts.append(now)
+    return torch.cat(parts, -1)
 
 
 def last_step(hist: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
@@ -192,12 +201,17 @@ def _fused_ok(layer: nn.TransformerEncoderLayer) -> bool:
 
 
 def encode_history(
-    token: nn.Linear, pos: torch.Tensor, encoder: nn.TransformerEncoder, hist: torch.Tensor, valid: torch.Tensor
+    token: nn.Linear,
+    pos: torch.Tensor,
+    encoder: nn.TransformerEncoder,
+    hist: torch.Tensor,
+    valid: torch.Tensor,
+    velocity_step: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """(N, d) the encoder's output at the current step (always valid) for histories (N, O, 2) in each
-    agent's frame: tokens of `history_features` plus the positional embedding `pos` (O, d), padded
-    steps masked."""
-    x = token(history_features(hist, valid)) + pos
+    agent's frame: tokens of `history_features` (with `velocity_step` where given) plus the positional
+    embedding `pos` (O, d), padded steps masked."""
+    x = token(history_features(hist, valid, velocity_step)) + pos
     return run_transformer(encoder, x, padding=~valid)[:, -1]
 
 

@@ -14,6 +14,14 @@ position the agent actually reached at the end of the window (`goal`), and a far
 track goes on (`goal_far`, the last position up to 12 more steps on), so the model also learns goals
 beyond its horizon (the robot's local goal is 3-10 m away).
 
+Every window also carries the tracked velocity at its last observed instant (`vel`, `nb_vel`): the
+motion over the last grid step, which at a sample is the segment arriving there. The twin plans every
+0.1 s between the dataset's samples, where its observations carry the velocity of the segment the
+person is on (`twin.people.PeopleReplay.states`); windows read on a 0.1 s grid
+(`read_sequence(..., grid_s=0.1)`) hold histories ending at every phase of the 0.4 s step, with that
+same velocity, for models that take it as an input (`NIARConfig.velocity_input`). Their histories and
+futures are still 0.4 s apart.
+
 Shapes: N windows, O = 8 observed steps, T = 12 predicted steps, M = 5 neighbour slots.
 """
 
@@ -29,6 +37,7 @@ import torch
 from planner import tracks
 
 STEP_S = 0.4  # the model's step
+PHASE_GRID_S = 0.1  # the twin's control period: the grid of windows at every phase of a model step
 OBS_STEPS = 8
 PRED_STEPS = 12
 MAX_NEIGHBOURS = 5
@@ -39,33 +48,50 @@ _MIN_HEADING_STEP_M = 1e-3
 
 @dataclass(frozen=True)
 class Sequence:
-    """One recorded sequence on the 0.4 s grid: F steps, P people (ids are per file)."""
+    """One recorded sequence on a grid of `grid_s` (the model's 0.4 s step, or a whole fraction of
+    it): F steps, P people (ids are per file)."""
 
     name: str
     xy: np.ndarray  # (F, P, 2) m, zero where invalid
     valid: np.ndarray  # (F, P) bool
     ped_ids: np.ndarray  # (P,) the file's ped ids
+    grid_s: float = STEP_S
+
+    @property
+    def substeps(self) -> int:
+        """Grid steps per model step (1 on the 0.4 s grid, 4 on the 0.1 s one)."""
+        return grid_substeps(self.grid_s)
 
 
-def read_sequence(path: Path, step_s: float | None = None) -> Sequence:
-    """Read one `frame ped x y` file onto the 0.4 s grid.
+def grid_substeps(grid_s: float) -> int:
+    """STEP_S / grid_s, which must be a whole number; ValueError otherwise."""
+    n = round(STEP_S / grid_s)
+    if n < 1 or abs(n * grid_s - STEP_S) > 1e-9:
+        raise ValueError(f"grid_s must divide the model step {STEP_S} s into whole steps, got {grid_s}")
+    return n
+
+
+def read_sequence(path: Path, step_s: float | None = None, grid_s: float = STEP_S) -> Sequence:
+    """Read one `frame ped x y` file onto a grid of `grid_s` (default the model's 0.4 s step).
 
     `step_s` is the time per frame step of the file (default: `tracks.seconds_per_step(path)`). Each
-    track is linearly interpolated at the multiples of 0.4 s (from frame 0) inside its own time span;
-    a file already on the grid (step 0.4 s) comes back unchanged. A track whose span holds no grid
-    point (possible after resampling, e.g. a single biwi_eth sample at frame 10, t = 0.667 s) is left
-    out; a file with no sample on the grid at all raises ValueError. A malformed file raises
-    `tracks.DatasetError` naming its line.
+    track is linearly interpolated at the multiples of `grid_s` (from frame 0) inside its own time
+    span, as the twin's replay moves people between samples; a file already on the grid (step 0.4 s,
+    grid 0.4 s) comes back unchanged. A track whose span holds no grid point (possible after
+    resampling, e.g. a single biwi_eth sample at frame 10, t = 0.667 s) is left out; a file with no
+    sample on the grid at all raises ValueError. A malformed file raises `tracks.DatasetError` naming
+    its line.
     """
     path = Path(path)
+    grid_substeps(grid_s)
     step_s = tracks.seconds_per_step(path) if step_s is None else step_s
     track_set = tracks.read_tracks(path)
     ids = []
     grids = []
     for track in track_set.tracks:
-        # grid index k: time / 0.4 s. Rounded when the file is on the grid, so float noise cannot
+        # grid index k: time / grid_s. Rounded when the file is on the grid, so float noise cannot
         # shift a sample by one step.
-        k = track.frames / track_set.frame_step * (step_s / STEP_S)
+        k = track.frames / track_set.frame_step * (step_s / grid_s)
         grid = np.arange(math.ceil(k[0] - 1e-6), math.floor(k[-1] + 1e-6) + 1)
         if grid.size == 0:
             # resampled (biwi_eth), a short track can fall between two grid points: nothing to keep
@@ -75,7 +101,7 @@ def read_sequence(path: Path, step_s: float | None = None) -> Sequence:
         ids.append(track.ped_id)
         grids.append((grid.astype(np.int64), np.stack([x, y], axis=-1)))
     if not grids:
-        raise ValueError(f"{path}: no track has a sample on the {STEP_S} s grid")
+        raise ValueError(f"{path}: no track has a sample on the {grid_s} s grid")
     k0 = min(g[0][0] for g in grids)
     frames = max(g[0][-1] for g in grids) - k0 + 1
     xy = np.zeros((frames, len(ids), 2))
@@ -83,7 +109,7 @@ def read_sequence(path: Path, step_s: float | None = None) -> Sequence:
     for p, (grid, pts) in enumerate(grids):
         xy[grid - k0, p] = pts
         valid[grid - k0, p] = True
-    return Sequence(path.stem, xy, valid, np.asarray(ids, dtype=np.int64))
+    return Sequence(path.stem, xy, valid, np.asarray(ids, dtype=np.int64), grid_s)
 
 
 @dataclass(frozen=True)
@@ -149,10 +175,12 @@ class Windows:
     nb_hist_valid: np.ndarray  # (N, M, O) bool
     nb_fut: np.ndarray  # (N, M, T, 2)
     nb_fut_valid: np.ndarray  # (N, M, T) bool
+    vel: np.ndarray  # (N, 2) m/s, the agent's tracked velocity at its last observed instant (module docstring)
+    nb_vel: np.ndarray  # (N, M, 2) m/s, the neighbours', zero where not tracked over the last grid step
     origin: np.ndarray  # (N, 2) world position of the agent at its last observed step
     yaw: np.ndarray  # (N,) its heading there (rad)
     sequence: np.ndarray  # (N,) index into the list of sequences the windows came from
-    frame: np.ndarray  # (N,) grid step of the last observed sample
+    frame: np.ndarray  # (N,) grid step (of the sequence's grid) of the last observed instant
     person: np.ndarray  # (N,) column of the agent in its sequence
 
     def __len__(self) -> int:
@@ -177,23 +205,28 @@ def windows_from_sequence(
     """Every (frame, agent) window of one sequence; returned as per-window dicts (see `make_windows`).
 
     An agent qualifies at frame f if it is tracked at the last `min_observed` observed steps (at least 2,
-    so it has a heading) and at all T predicted steps.
+    so it has a heading) and at all T predicted steps. On a grid finer than the model step a window
+    ends at every grid step (every phase); its samples are one model step apart all the same.
     """
     if min_observed < 2 or min_observed > OBS_STEPS:
         raise ValueError(f"min_observed must be in [2, {OBS_STEPS}], got {min_observed}")
+    n = seq.substeps
     # pad the start with untracked steps, so people seen from the first frame on get short,
     # zero-padded histories like everyone else
-    pad = OBS_STEPS - 1
+    pad = (OBS_STEPS - 1) * n
     xy = np.concatenate([np.zeros((pad, *seq.xy.shape[1:])), seq.xy])
     valid = np.concatenate([np.zeros((pad, seq.valid.shape[1]), dtype=bool), seq.valid])
-    seq = Sequence(seq.name, xy, valid, seq.ped_ids)
+    seq = Sequence(seq.name, xy, valid, seq.ped_ids, seq.grid_s)
     F, P = seq.valid.shape
     out = []
-    for f in range(OBS_STEPS - 1, F - PRED_STEPS, frame_stride):
-        obs = slice(f - OBS_STEPS + 1, f + 1)
-        fut = slice(f + 1, f + PRED_STEPS + 1)
-        ok = seq.valid[f - min_observed + 1 : f + 1].all(0) & seq.valid[fut].all(0)
+    for f in range(pad, F - PRED_STEPS * n, frame_stride):
+        obs = slice(f - pad, f + 1, n)
+        fut = slice(f + n, f + PRED_STEPS * n + 1, n)
+        ok = seq.valid[obs][OBS_STEPS - min_observed :].all(0) & seq.valid[fut].all(0)
         now_valid = seq.valid[f]
+        # tracked velocity: the motion over the last grid step (the segment arriving at a sample)
+        moved = now_valid & seq.valid[f - 1]
+        vel_world = np.where(moved[:, None], (seq.xy[f] - seq.xy[f - 1]) / seq.grid_s, 0.0)
         for p in np.flatnonzero(ok):
             origin = seq.xy[f, p]
             yaw = heading_at(seq.xy[obs, p], seq.valid[obs, p])
@@ -213,7 +246,9 @@ def windows_from_sequence(
             nb_hist_valid = np.zeros((MAX_NEIGHBOURS, OBS_STEPS), dtype=bool)
             nb_fut = np.zeros((MAX_NEIGHBOURS, PRED_STEPS, 2))
             nb_fut_valid = np.zeros((MAX_NEIGHBOURS, PRED_STEPS), dtype=bool)
+            nb_vel = np.zeros((MAX_NEIGHBOURS, 2))
             for m, q in enumerate(near):
+                nb_vel[m] = vel_world[q] @ rot.T
                 nb_hist_valid[m] = seq.valid[obs, q]
                 nb_hist[m] = local(seq.xy[obs, q], nb_hist_valid[m])
                 nb_fut_valid[m] = seq.valid[fut, q]
@@ -224,9 +259,9 @@ def windows_from_sequence(
                 if not hist_valid[i + 1]:
                     hist_valid[: i + 1] = False
                     break
-            last_far = f + PRED_STEPS
-            while last_far + 1 < F and last_far + 1 <= f + 2 * PRED_STEPS and seq.valid[last_far + 1, p]:
-                last_far += 1
+            last_far = f + PRED_STEPS * n
+            while last_far + n < F and last_far + n <= f + 2 * PRED_STEPS * n and seq.valid[last_far + n, p]:
+                last_far += n
             fut_local = local(seq.xy[fut, p], np.ones(PRED_STEPS, dtype=bool))
             out.append(
                 dict(
@@ -239,6 +274,8 @@ def windows_from_sequence(
                     nb_hist_valid=nb_hist_valid,
                     nb_fut=nb_fut,
                     nb_fut_valid=nb_fut_valid,
+                    vel=vel_world[p] @ rot.T,
+                    nb_vel=nb_vel,
                     origin=origin.copy(),
                     yaw=np.float64(yaw),
                     sequence=np.int64(seq_index),
@@ -262,9 +299,9 @@ def make_windows(sequences: list[Sequence], min_observed: int = 2, frame_stride:
     return Windows(**{f: np.stack([r[f] for r in rows]) for f in fields})
 
 
-def load_windows(files: list[Path], min_observed: int = 2, frame_stride: int = 1) -> Windows:
-    """Read `files` (see `read_sequence`) and cut them into windows."""
-    return make_windows([read_sequence(f) for f in files], min_observed, frame_stride)
+def load_windows(files: list[Path], min_observed: int = 2, frame_stride: int = 1, grid_s: float = STEP_S) -> Windows:
+    """Read `files` onto a grid of `grid_s` (see `read_sequence`) and cut them into windows."""
+    return make_windows([read_sequence(f, grid_s=grid_s) for f in files], min_observed, frame_stride)
 
 
 def rotate_batch(batch: dict[str, torch.Tensor], generator: torch.Generator, max_rad: float) -> dict[str, torch.Tensor]:
@@ -279,7 +316,9 @@ def rotate_batch(batch: dict[str, torch.Tensor], generator: torch.Generator, max
     c, s = torch.cos(a), torch.sin(a)
     rot = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)  # (N, 2, 2)
     out = dict(batch)
-    for key in ("hist", "fut", "goal", "goal_far", "nb_hist", "nb_fut"):
+    for key in ("hist", "fut", "goal", "goal_far", "nb_hist", "nb_fut", "vel", "nb_vel"):
+        if key not in batch:  # the velocities travel only to models that read them
+            continue
         x = batch[key]
         shape = x.shape
         flat = x.reshape(n, -1, 2)

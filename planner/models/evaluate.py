@@ -85,22 +85,29 @@ def fit_cv_noise(windows: data.Windows) -> torch.Tensor:
     return err.pow(2).mean((0, 2)).sqrt().clamp(min=common.MIN_STD_M)
 
 
-def scene_agents(batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+def scene_agents(
+    batch: dict[str, torch.Tensor],
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Flatten B windows into one scene of A agents: each window's agent and its tracked neighbours.
 
     Coordinates stay those of each window (its agent's frame); `group` keeps every window's agents
-    among themselves. Returns hist_xy (A, O, 2), hist_valid (A, O), group (A,) long and ego (B,)
-    long, the index of each window's own agent among the A.
+    among themselves. Returns hist_xy (A, O, 2), hist_valid (A, O), group (A,) long, ego (B,) long,
+    the index of each window's own agent among the A, and the agents' tracked velocities (A, 2)
+    (zero where the batch has none).
     """
     B, n_obs = batch["hist"].shape[:2]
     hist = torch.cat([batch["hist"][:, None], batch["nb_hist"]], 1)  # (B, 6, O, 2)
     valid = torch.cat([batch["hist_valid"][:, None], batch["nb_hist_valid"]], 1)
+    if "vel" in batch:
+        vel = torch.cat([batch["vel"][:, None], batch["nb_vel"]], 1)  # (B, 6, 2)
+    else:
+        vel = torch.zeros(hist.shape[0], hist.shape[1], 2, dtype=hist.dtype)
     present = valid[:, :, -1].clone()
     present[:, 0] = True
     count = present.sum(1)
     ego = torch.cumsum(count, 0) - count
     group = torch.arange(B).repeat_interleave(count)
-    return hist[present], valid[present], group, ego
+    return hist[present], valid[present], group, ego, vel[present]
 
 
 def _errors(pred: torch.Tensor, fut: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -165,14 +172,14 @@ def evaluate(
     T = windows.fut.shape[1]
     sums = {key: _Sums() for key, _, is_oracle in ROWS if oracle or not is_oracle}
     t_all = windows.tensors()
-    keep = ("hist", "hist_valid", "fut", "goal", "nb_hist", "nb_hist_valid", "nb_fut", "nb_fut_valid")
+    keep = ("hist", "hist_valid", "fut", "goal", "nb_hist", "nb_hist_valid", "nb_fut", "nb_fut_valid", "vel", "nb_vel")
     nar.eval()
     niar.eval()
     for start in range(0, len(windows), batch_windows):
         batch = {k: t_all[k][start : start + batch_windows] for k in keep}
         B = batch["hist"].shape[0]
         fut = batch["fut"]
-        hist_xy, hist_valid, group, ego = scene_agents(batch)  # ego: the evaluated agents among the A
+        hist_xy, hist_valid, group, ego, vel = scene_agents(batch)  # ego: the evaluated agents among the A
         A = hist_xy.shape[0]
 
         # ---- constant velocity ----
@@ -187,7 +194,7 @@ def evaluate(
         sums["cv"].add(torch.stack(_errors(cv_ml, fut)), torch.stack(_errors(cv_s, fut)), cv_nll)
 
         # ---- NIAR: goals by ComputeHumanGoals for every agent, then the rows ----
-        nscene = niar.encode_scene(hist_xy, hist_valid, group)
+        nscene = niar.encode_scene(hist_xy, hist_valid, group, velocity=vel)
         goals = compute_human_goals(niar, nscene, goal_samples, g, include_mode=include_mode)  # (A, 2)
         # NIAR predicts each person alone given the scene's context: only the evaluated agents are sampled
         escene = NIARScene(nscene.origin[ego], nscene.rot[ego], nscene.context[ego])

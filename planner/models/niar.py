@@ -11,6 +11,12 @@ neighbours' current states, giving one context vector. The decoder is a causal t
 token t carries z_{t-1} (a learned start token at t = 0), the context, the goal and a position
 embedding.
 
+With `velocity_input` the encoder also reads the tracked velocity of the person (on its newest
+history token) and of its neighbours (in place of their last 0.4 s displacement): between the
+dataset's samples a history sampled 0.4 s apart blurs the segment a person is on, which the
+velocity gives exactly. Such a model is trained on windows at every phase of the 0.4 s step
+(`planner.models.data.PHASE_GRID_S`); without it the encoder reads positions only.
+
 Goal-free use (ComputeHumanGoals): the same network is trained with the goal dropped at random
 (replaced by a learned "no goal" embedding), so `goals=None` gives the goal-free model and a goal
 gives the goal-conditioned one, with one set of weights.
@@ -30,7 +36,7 @@ from torch import nn
 
 from planner.models import common
 from planner.models.common import POS_SCALE, STEP_SCALE
-from planner.models.data import MAX_NEIGHBOURS, NEIGHBOUR_RADIUS_M, OBS_STEPS, PRED_STEPS
+from planner.models.data import MAX_NEIGHBOURS, NEIGHBOUR_RADIUS_M, OBS_STEPS, PRED_STEPS, STEP_S
 
 KIND = "niar"
 VERSION = 1
@@ -47,6 +53,7 @@ class NIARConfig:
     pool: int = 32
     obs_steps: int = OBS_STEPS
     horizon: int = PRED_STEPS
+    velocity_input: bool = False  # read the tracked velocities (module docstring)
 
 
 @dataclass(frozen=True)
@@ -67,7 +74,7 @@ class NIAR(common.Saved, nn.Module):
         super().__init__()
         self.config = config
         d = config.d_model
-        self.token = nn.Linear(5, d)
+        self.token = nn.Linear(7 if config.velocity_input else 5, d)
         self.pos_enc = nn.Parameter(0.02 * torch.randn(config.obs_steps, d))
         self.encoder = common.transformer(d, config.heads, config.encoder_layers)
         self.pool_mlp = nn.Sequential(nn.Linear(4, config.pool), nn.ReLU(), nn.Linear(config.pool, config.pool))
@@ -91,11 +98,20 @@ class NIAR(common.Saved, nn.Module):
         nb_rel: torch.Tensor,
         nb_step: torch.Tensor,
         nb_mask: torch.Tensor,
+        vel: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """(N, d_model) context from the history (N, O, 2) and the neighbours' current relative
-        positions and displacements (N, M, 2), all in the agent's frame; nb_mask (N, M)."""
-        e = common.encode_history(self.token, self.pos_enc, self.encoder, hist, valid)
-        own = common.last_step(hist, valid)
+        positions and steps (N, M, 2), all in the agent's frame; nb_mask (N, M). With
+        `velocity_input`, vel (N, 2) is the agent's tracked velocity (m/s) and nb_step its
+        neighbours' tracked velocities times STEP_S; otherwise their last displacements."""
+        if self.config.velocity_input:
+            if vel is None:
+                raise ValueError("this NIAR reads the tracked velocity (velocity_input): give vel")
+            own = vel * STEP_S
+            e = common.encode_history(self.token, self.pos_enc, self.encoder, hist, valid, own)
+        else:
+            e = common.encode_history(self.token, self.pos_enc, self.encoder, hist, valid)
+            own = common.last_step(hist, valid)
         pooled = common.masked_max(
             self.pool_mlp(torch.cat([nb_rel * POS_SCALE, (nb_step - own[:, None]) * STEP_SCALE], -1)), nb_mask
         )
@@ -162,9 +178,13 @@ class NIAR(common.Saved, nn.Module):
     def window_context(self, batch: dict[str, torch.Tensor]) -> torch.Tensor:
         """(N, d) context of training windows (neighbours as tracked at the last observed step)."""
         nb_now = batch["nb_hist"][:, :, -1]
-        ok = batch["nb_hist_valid"][:, :, -1] & batch["nb_hist_valid"][:, :, -2]
-        nb_step = torch.where(ok[..., None], nb_now - batch["nb_hist"][:, :, -2], torch.zeros_like(nb_now))
-        return self.context(batch["hist"], batch["hist_valid"], nb_now, nb_step, batch["nb_hist_valid"][:, :, -1])
+        if self.config.velocity_input:
+            nb_step, vel = batch["nb_vel"] * STEP_S, batch["vel"]
+        else:
+            ok = batch["nb_hist_valid"][:, :, -1] & batch["nb_hist_valid"][:, :, -2]
+            nb_step = torch.where(ok[..., None], nb_now - batch["nb_hist"][:, :, -2], torch.zeros_like(nb_now))
+            vel = None
+        return self.context(batch["hist"], batch["hist_valid"], nb_now, nb_step, batch["nb_hist_valid"][:, :, -1], vel)
 
     def window_loss(
         self, batch: dict[str, torch.Tensor], goal: torch.Tensor, has_goal: torch.Tensor, most_likely: bool = False
@@ -186,21 +206,34 @@ class NIAR(common.Saved, nn.Module):
     # ---- inference on a scene ----
 
     def encode_scene(
-        self, hist_xy: torch.Tensor, hist_valid: torch.Tensor, group: torch.Tensor | None = None
+        self,
+        hist_xy: torch.Tensor,
+        hist_valid: torch.Tensor,
+        group: torch.Tensor | None = None,
+        velocity: torch.Tensor | None = None,
     ) -> NIARScene:
         """Encode A agents (hist_xy (A, O, 2) world, the last sample now and valid).
 
         group (A,) long or None: agents pool only over others of their own group (see NAR.encode_scene).
+        velocity (A, 2) world m/s: the tracked velocities now, read only by a `velocity_input` model
+        (which refuses None); a model of positions only ignores them.
         """
         origin = hist_xy[:, -1]
         rot = common.rotations(common.headings(hist_xy, hist_valid))
         local = common.to_frames(hist_xy - origin[:, None], rot)
         local = torch.where(hist_valid[..., None], local, torch.zeros_like(local))
         nb_index, nb_mask = common.nearest_neighbours(origin, MAX_NEIGHBOURS, NEIGHBOUR_RADIUS_M, group)
-        step = common.last_step(hist_xy, hist_valid)
+        vel = None
+        if self.config.velocity_input:
+            if velocity is None:
+                raise ValueError("this NIAR reads the tracked velocity (velocity_input): give velocity")
+            step = velocity * STEP_S
+            vel = common.to_frames(velocity[:, None], rot)[:, 0]
+        else:
+            step = common.last_step(hist_xy, hist_valid)
         nb_rel = common.to_frames(origin[nb_index] - origin[:, None], rot)
         nb_step = common.to_frames(step[nb_index], rot)
-        return NIARScene(origin, rot, self.context(local, hist_valid, nb_rel, nb_step, nb_mask))
+        return NIARScene(origin, rot, self.context(local, hist_valid, nb_rel, nb_step, nb_mask, vel))
 
     def sample_scene(
         self, scene: NIARScene, goals: torch.Tensor | None, z: torch.Tensor

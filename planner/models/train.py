@@ -88,6 +88,9 @@ class TrainConfig:
     # (NAR: mean actions fed back, neighbours as recorded; NIAR: z = 0); 0 = maximum likelihood only
     ml_weight: float = 0.0
     collision_weight: float = 1.0  # NAR
+    # NIAR: read the tracked velocities (NIARConfig.velocity_input), trained on windows at every
+    # phase of the 0.4 s step (`windows_grid_s`)
+    tracked_velocity: bool = False
     eval_every: int = 250
     val_windows: int = 2000  # validation subset (fixed, the first ones after a seeded shuffle)
 
@@ -96,6 +99,14 @@ class TrainConfig:
             raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
         if self.steps < 1 or self.batch < 1 or self.eval_every < 1:
             raise ValueError("steps, batch and eval_every must be >= 1")
+        if self.tracked_velocity and self.model != "niar":
+            raise ValueError("tracked_velocity is a NIAR input; the NAR reads positions only")
+
+    @property
+    def windows_grid_s(self) -> float:
+        """The grid the windows are read on (`data.load_windows`): every phase for a model of the
+        tracked velocity, the model step otherwise."""
+        return data.PHASE_GRID_S if self.tracked_velocity else data.STEP_S
 
     @classmethod
     def for_model(cls, model: str, **given: Any) -> TrainConfig:
@@ -119,9 +130,9 @@ class TrainResult:
     history: list[dict[str, float]]
 
 
-def new_model(name: str) -> nn.Module:
-    """A freshly initialised model of kind `name` with the default (shipped) sizes."""
-    return NAR(NARConfig()) if name == "nar" else NIAR(NIARConfig())
+def new_model(cfg: TrainConfig) -> nn.Module:
+    """A freshly initialised model of `cfg.model` with the default (shipped) sizes and `cfg`'s inputs."""
+    return NAR(NARConfig()) if cfg.model == "nar" else NIAR(NIARConfig(velocity_input=cfg.tracked_velocity))
 
 
 def batch_loss(
@@ -190,8 +201,10 @@ def _lr_factor(cfg: TrainConfig, step: int) -> float:
     return 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0)))
 
 
-def _training_tensors(windows: data.Windows) -> dict[str, torch.Tensor]:
+def _training_tensors(windows: data.Windows, cfg: TrainConfig) -> dict[str, torch.Tensor]:
     keep = ("hist", "hist_valid", "fut", "goal", "goal_far", "nb_hist", "nb_hist_valid", "nb_fut", "nb_fut_valid")
+    if cfg.tracked_velocity:  # only then: the windows' fingerprint of other runs stays what it was
+        keep += ("vel", "nb_vel")
     t = windows.tensors()
     return {k: t[k] for k in keep}
 
@@ -282,12 +295,12 @@ def train(
     # caller's random state is left as it was
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
-        model = new_model(cfg.model)
+        model = new_model(cfg)
     optimiser = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     schedule = torch.optim.lr_scheduler.LambdaLR(optimiser, lambda s: _lr_factor(cfg, s))
-    train_t = _training_tensors(train_windows)
+    train_t = _training_tensors(train_windows, cfg)
     order = torch.randperm(len(val_windows), generator=torch.Generator().manual_seed(cfg.seed))
-    val_t = {k: v[order[: cfg.val_windows]] for k, v in _training_tensors(val_windows).items()}
+    val_t = {k: v[order[: cfg.val_windows]] for k, v in _training_tensors(val_windows, cfg).items()}
     step, best_nll, best_score, best_state, history, spent = 0, math.inf, math.inf, None, [], 0.0
     data_id = {
         "windows_sha256": windows_fingerprint(train_t, val_t),

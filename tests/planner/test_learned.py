@@ -25,7 +25,7 @@ from planner.builtin import PRESETS, merge
 from planner.gcbc import displacement_to_command
 from planner.models.goals import compute_human_goals
 from planner.models.nar import NAR, same_without
-from planner.models.niar import NIAR
+from planner.models.niar import NIAR, NIARConfig
 from planner.predict import Prediction, build_scene, planning_predictor, select_people
 from planner.registry import PREDICTORS, make, make_predictor
 from tests.planner.toyworld import CONTEXT, LIMITS, Walker, drive, make_obs, wall_grid
@@ -38,7 +38,8 @@ def weights(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
         torch.manual_seed(0)
         NAR().save(folder / "nar.pt")
         NIAR().save(folder / "niar.pt")
-    return {"nar": str(folder / "nar.pt"), "niar": str(folder / "niar.pt")}
+        NIAR(NIARConfig(velocity_input=True)).save(folder / "niar_v.pt")
+    return {"nar": str(folder / "nar.pt"), "niar": str(folder / "niar.pt"), "niar_v": str(folder / "niar_v.pt")}
 
 
 def predictor_params(name: str, weights: dict[str, str]) -> dict[str, Any]:
@@ -127,6 +128,28 @@ def test_nar_robot_free_forecast_is_the_people_rolled_out_alone(walkers, index, 
         alone, _ = p.model.rollout(p.model.encode_scene(hist[1:], valid[1:]), p.goals[1:], 1, 12)
     torch.testing.assert_close(out.xy_unconditioned, alone[0], atol=1e-5, rtol=0)
     assert (out.xy[0] - out.xy_unconditioned).abs().max() > 1e-4  # the robot does move them
+
+
+@pytest.mark.parametrize("model", ["niar", "niar_v"])
+def test_a_velocity_niar_reads_the_tracked_velocities_and_only_it(model, weights):
+    scene = _scene(WALKERS, pose=(0.0, 0.0, 0.5), velocity=(0.4, 0.0))
+    vel = learned.joint_velocity(scene)
+    torch.testing.assert_close(vel[0], torch.tensor([0.4 * math.cos(0.5), 0.4 * math.sin(0.5)]))
+    torch.testing.assert_close(vel[1:], scene.velocity)
+    # the same histories, the people's velocities turned by 90 degrees
+    turned = dataclasses.replace(scene, velocity=torch.stack([-scene.velocity[:, 1], scene.velocity[:, 0]], -1))
+    forecasts = []
+    for s in (scene, turned):
+        p = make_predictor("niar", 0.4, 12, weights=weights[model])
+        p.begin(s)
+        forecasts.append(p.predict(s, _plans(3)).xy)
+    assert torch.isfinite(forecasts[0]).all()
+    # a NIAR of positions reads the histories only; one of velocities reads them too
+    assert torch.equal(forecasts[0], forecasts[1]) == (model == "niar")
+    # as the goal model of the NAR planner too
+    p = make_predictor("nar", 0.4, 12, weights=weights["nar"], goal_weights=weights[model])
+    p.begin(scene)
+    assert torch.isfinite(p.predict(scene, _plans(3)).xy).all()
 
 
 def test_hybrid_people_are_the_niar_forecast(weights):

@@ -141,3 +141,49 @@ def test_univ_split_files():
     # recordings of the same site as students001/003 (planner/weights/README.md says so)
     assert "uni_examples_train.txt" in [p.name for p in split.train]
     assert "uni_examples_val.txt" in [p.name for p in split.val]
+
+
+def _turner(tmp_path):
+    # ped 5 walks +x at 0.4 m per 0.4 s step (1 m/s) for steps 0..20, then turns to +y at the same
+    # speed for steps 21..40: position at step k is (0.4 k, 0) up to k = 20, (8, 0.4 (k - 20)) after
+    rows = [(10 * k, 5, 0.4 * min(k, 20), 0.4 * max(k - 20, 0)) for k in range(41)]
+    return write_people(tmp_path, rows, "turner.txt")
+
+
+def test_phase_grid_windows_are_a_model_step_apart_at_every_phase(tmp_path):
+    seq = data.read_sequence(_turner(tmp_path), grid_s=data.PHASE_GRID_S)
+    assert seq.substeps == 4 and seq.xy.shape == (161, 1, 2)  # 40 steps of 0.4 s on a 0.1 s grid
+    np.testing.assert_allclose(seq.xy[81, 0], [8.0, 0.1], atol=1e-9)  # 0.1 s after the turn at 8 s
+    w = data.make_windows([seq], min_observed=8)
+    coarse = data.make_windows([data.read_sequence(_turner(tmp_path))], min_observed=8)
+    # on the 0.4 s grid frames 7..28 qualify (8 observed + 12 predicted of 41); on the 0.1 s grid
+    # every 0.1 s from 2.8 s to 11.2 s: 4 x 21 + 1
+    assert len(coarse) == 22 and len(w) == 85
+    # the window whose last observed instant is 0.1 s past the turn (grid 81): its samples are
+    # t = 8.1 - 0.4 k, on the straight +x leg but the newest; the agent frame follows the last 0.4 s
+    i = int(np.flatnonzero(w.frame == 81)[0])
+    heading = math.atan2(0.1, 0.3)  # from (7.7, 0) at 7.7 s to (8, 0.1) at 8.1 s
+    assert float(w.yaw[i]) == pytest.approx(heading)
+    # the tracked velocity is the current segment's, 1 m/s along +y (the history says 18 deg)
+    rot = data.rotation(np.asarray(heading))
+    np.testing.assert_allclose(w.vel[i], rot @ np.array([0.0, 1.0]), atol=1e-9)
+    np.testing.assert_allclose(w.fut[i, 0], rot @ np.array([8.0 - 8.0, 0.5 - 0.1]), atol=1e-9)
+    # at a sample the tracked velocity is the segment arriving there (grid 80, t = 8 s: +x)
+    j = int(np.flatnonzero(w.frame == 80)[0])
+    np.testing.assert_allclose(w.vel[j], [1.0, 0.0], atol=1e-9)
+
+
+def test_velocity_of_the_coarse_grid_is_the_last_step_and_zero_when_first_seen(tmp_path):
+    seq = data.read_sequence(_walkers(tmp_path))
+    w = data.make_windows([seq])
+    # everyone walks +y at 0.5 m per 0.4 s: 1.25 m/s along the agent's x
+    later = w.frame >= 1
+    np.testing.assert_allclose(w.vel[later], np.tile([1.25, 0.0], (int(later.sum()), 1)), atol=1e-9)
+    first = int(np.flatnonzero((w.person == 0) & (w.frame == 1))[0])
+    np.testing.assert_allclose(w.nb_vel[first, 0], [1.25, 0.0], atol=1e-9)  # ped 2 beside, tracked since 0
+    assert not w.nb_vel[first, 1:].any()  # empty slots
+
+
+def test_grid_must_divide_the_model_step(tmp_path):
+    with pytest.raises(ValueError, match="grid_s must divide the model step 0.4 s"):
+        data.read_sequence(_turner(tmp_path), grid_s=0.15)

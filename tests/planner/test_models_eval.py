@@ -47,7 +47,7 @@ def test_shipped_predictions_are_finite_with_positive_definite_covariances(shipp
     nar, niar = shipped
     windows, _ = univ_test
     batch = {k: v[:200] for k, v in windows.tensors().items()}
-    hist, valid, group, _ = evaluate.scene_agents(batch)
+    hist, valid, group, _, _ = evaluate.scene_agents(batch)
     with torch.no_grad():
         scene = nar.encode_scene(hist, valid, group)
         A = hist.shape[0]

@@ -27,7 +27,7 @@ def _straight_walkers() -> data.Windows:
 def test_scene_agents_keep_each_window_to_itself():
     w = _straight_walkers()
     batch = {k: v[:3] for k, v in w.tensors().items()}
-    hist, valid, group, ego = evaluate.scene_agents(batch)
+    hist, valid, group, ego, _ = evaluate.scene_agents(batch)
     present = 1 + batch["nb_hist_valid"][:, :, -1].sum(1)  # the agent and its tracked neighbours
     assert hist.shape[0] == int(present.sum()) and ego.tolist() == (torch.cumsum(present, 0) - present).tolist()
     assert group.tolist() == torch.arange(3).repeat_interleave(present).tolist()

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from planner.models import common, data, train
+from planner.models import common, data, evaluate, train
 from planner.models.nar import NAR, NARConfig
 from planner.models.niar import NIAR, NIARConfig
 
@@ -54,15 +54,15 @@ def test_short_run_lowers_the_validation_loss(model, crowd, tmp_path):
     cfg = _cfg(model)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
-        fresh = train.new_model(model)  # the same initial weights train() starts from
-    before = train.validation_nll(fresh, cfg, train._training_tensors(crowd))
+        fresh = train.new_model(cfg)  # the same initial weights train() starts from
+    before = train.validation_nll(fresh, cfg, train._training_tensors(crowd, cfg))
     result = train.train(cfg, crowd, crowd, tmp_path / "w.pt", tmp_path / "c.ckpt")
     assert result.step == 30 and [h["step"] for h in result.history] == [10, 20, 30]
     assert result.best_val_nll < before - 0.2, (before, result.history)
     loaded = (NAR if model == "nar" else NIAR).load(tmp_path / "w.pt")
     assert loaded.meta["step"] == 30 and loaded.meta["train"]["model"] == model
     # the written weights are the best-validation ones
-    assert train.validation_nll(loaded, cfg, train._training_tensors(crowd)) == pytest.approx(
+    assert train.validation_nll(loaded, cfg, train._training_tensors(crowd, cfg)) == pytest.approx(
         result.best_val_nll, abs=1e-5
     )
 
@@ -247,3 +247,51 @@ def test_run_transformer_is_the_module_bit_for_bit():
     out = common.run_transformer(stack.train(), x.requires_grad_(), causal=causal)
     out.sum().backward()
     assert x.grad is not None and torch.isfinite(x.grad).all()
+
+
+def _phase_crowd() -> data.Windows:
+    """`_crowd`'s walkers on a 0.1 s grid, windows at every phase (their tracked velocities vary
+    along the curving tracks)."""
+    F = 160
+    t = np.arange(F, dtype=float) / 4.0
+    xy = np.zeros((F, 6, 2))
+    for p in range(6):
+        speed = 0.3 + 0.1 * p
+        ang = p * math.pi / 3 + (0.03 if p % 3 == 0 else 0.0) * t
+        xy[:, p] = np.cumsum(speed / 4.0 * np.stack([np.cos(ang), np.sin(ang)], -1), 0) + [
+            (p // 2) * 20.0,
+            (p % 2) * 1.5,
+        ]
+    seq = data.Sequence("crowd", xy, np.ones((F, 6), dtype=bool), np.arange(6), data.PHASE_GRID_S)
+    return data.make_windows([seq], frame_stride=3)
+
+
+def test_tracked_velocity_niar_trains_and_its_scene_encoding_is_the_windows(tmp_path):
+    torch.set_num_threads(1)
+    windows = _phase_crowd()
+    cfg = _cfg("niar", tracked_velocity=True)
+    assert cfg.windows_grid_s == data.PHASE_GRID_S
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        fresh = train.new_model(cfg)
+    before = train.validation_nll(fresh, cfg, train._training_tensors(windows, cfg))
+    result = train.train(cfg, windows, windows, tmp_path / "w.pt", tmp_path / "c.ckpt")
+    model = NIAR.load(tmp_path / "w.pt")
+    assert model.config.velocity_input and result.best_val_nll < before - 0.2, (before, result.history)
+    batch = {k: v[:40] for k, v in windows.tensors().items()}
+    with torch.no_grad():
+        from_windows = model.window_context(batch)
+        # the same windows as one world scene (each in its own frame: heading 0, origin 0)
+        hist, valid, group, ego, vel = evaluate.scene_agents(batch)
+        scene = model.encode_scene(hist, valid, group, velocity=vel)
+        torch.testing.assert_close(scene.context[ego], from_windows, atol=1e-5, rtol=1e-5)
+        with pytest.raises(ValueError, match="reads the tracked velocity"):
+            model.encode_scene(hist, valid, group)
+        # the velocity is read: another one gives another context
+        other = model.encode_scene(hist, valid, group, velocity=vel.flip(-1))
+        assert not torch.allclose(other.context[ego], from_windows, atol=1e-3)
+
+
+def test_tracked_velocity_is_a_niar_input_only():
+    with pytest.raises(ValueError, match="tracked_velocity is a NIAR input"):
+        _cfg("nar", tracked_velocity=True)
