@@ -88,6 +88,17 @@ def test_mppi_scenario_is_bit_identical_whatever_torch_threads(tmp_path: Path, t
     assert "PASS mppi_crossing [exact lane" in r.stdout or "tolerance lane" in r.stdout, r.stdout
 
 
+def test_fingerprint_flags_tell_avx512_generations_apart() -> None:
+    # two AVX-512 machines whose numpy picks different kernels (AVX512_SKX vs AVX512_ICL) must be two
+    # classes; flags that do not touch floating point (aes, sha_ni) must not split classes
+    skx = "processor\t: 0\nflags\t\t: fpu sse4_2 avx avx2 fma aes avx512f avx512dq avx512bw avx512vl\n"
+    icl = skx.replace("avx512vl", "avx512vl avx512_vbmi2 avx512_bitalg sha_ni")
+    assert regress.fp_flags(skx) == ["avx", "avx2", "avx512bw", "avx512dq", "avx512f", "avx512vl", "fma", "sse4_2"]
+    assert regress.fp_flags(icl) == sorted(regress.fp_flags(skx) + ["avx512_bitalg", "avx512_vbmi2"])
+    assert regress.fp_flags("Features\t: fp asimd asimdhp sve crc32\n") == ["asimd", "asimdhp", "sve"]
+    assert regress.fp_flags("model name\t: no flags line\n") == []
+
+
 @pytest.fixture(scope="module")
 def straight() -> dict:
     return regress.run(SUITE / "straight_drive.yaml", None)

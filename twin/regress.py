@@ -36,8 +36,12 @@ from twin.episode import Episode, StepView
 
 GOLDEN_FORMAT = 2  # 1 held a single class at the top level (read, and upgraded by --bless)
 PEOPLE_EVERY_S = 5.0  # people positions are stored at t = 0, 5, 10, ... s
-# CPU features that change floating-point results of MuJoCo or BLAS (different kernels and FMA use)
-FP_FLAGS = ("avx512f", "avx2", "fma", "avx", "sse4_2", "neon", "asimd")
+# CPU features that change floating-point results: MuJoCo's, numpy's, MKL's and OpenBLAS's runtime
+# dispatch pick kernels by them. Not only avx512f: two AVX-512 machines that differ in its extensions
+# (numpy's AVX512_ICL targets need vbmi2, bitalg, vpopcntdq...) round differently, so every
+# vector/FP extension counts (prefixes; exact names for the rest).
+FP_FLAG_PREFIXES = ("avx", "amx", "sse4", "fma", "f16c", "asimd", "sve", "neon")
+FP_FLAGS = ("fphp",)
 
 # Tolerance lane: what another CPU or library build may change without it being a regression.
 # Position and heading drift compound over a run, so they get centimetres, not micrometres; the
@@ -57,15 +61,10 @@ class GoldenError(ValueError):
 
 def fingerprint() -> dict[str, Any]:
     """What determines bit-exact results here: library versions, Python, platform, FP-relevant CPU flags."""
-    flags: list[str] = []
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith(("flags", "Features")):
-                have = set(line.split(":", 1)[1].split())
-                flags = sorted(f for f in FP_FLAGS if f in have)
-                break
+        flags = fp_flags(Path("/proc/cpuinfo").read_text())
     except OSError:
-        pass
+        flags = []
     v = provenance.versions()
     return {
         "mujoco": v["mujoco"],
@@ -76,6 +75,16 @@ def fingerprint() -> dict[str, Any]:
         "system": platform.system(),
         "cpu_fp_flags": flags,
     }
+
+
+def fp_flags(cpuinfo: str) -> list[str]:
+    """The floating-point-relevant CPU flags (FP_FLAG_PREFIXES, FP_FLAGS) of the first CPU in a
+    /proc/cpuinfo text (`flags` on x86, `Features` on ARM), sorted."""
+    for line in cpuinfo.splitlines():
+        if line.startswith(("flags", "Features")):
+            have = set(line.split(":", 1)[1].split())
+            return sorted(f for f in have if f.startswith(FP_FLAG_PREFIXES) or f in FP_FLAGS)
+    return []
 
 
 class _Trace:
