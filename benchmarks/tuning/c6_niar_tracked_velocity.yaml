@@ -5,5 +5,5 @@ version: 1
 split: tune
 reps: 2
 planners:
-  - {name: mppi-niar, params: {weights: renders/train/niar_v.pt}}
-  - {name: mppi-niar, params: {weights: renders/train/niar_v.pt, critics: {imitation: {enabled: false}}}}
+  - {name: mppi-niar, params: {predictor_params: {weights: renders/train/niar_v.pt}}}
+  - {name: mppi-niar, params: {predictor_params: {weights: renders/train/niar_v.pt}, critics: {imitation: {enabled: false}}}}
