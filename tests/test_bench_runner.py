@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import textwrap
 import time
 from pathlib import Path
 
@@ -153,3 +154,28 @@ def test_pool_workers_get_one_native_thread_and_the_user_keeps_their_setting(mon
         assert os.environ["OPENBLAS_NUM_THREADS"] == "1" and os.environ["MKL_NUM_THREADS"] == "1"
         assert os.environ["OMP_NUM_THREADS"] == "3"
     assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["OMP_NUM_THREADS"] == "3"
+
+
+def test_a_worker_loads_torch_only_for_a_planner_that_needs_it_and_then_on_one_thread(setup) -> None:
+    # a fresh process, as a pool worker is: a DWA job leaves torch unloaded (its import costs seconds
+    # per worker); an MPPI job loads it, and the worker then runs it on one intra- and one inter-op thread
+    d, _ = setup
+    code = textwrap.dedent(
+        f"""
+        import dataclasses, sys
+        from pathlib import Path
+        from tests.test_bench_runner import _jobs
+        from twin.bench import runner
+        d = Path({str(d)!r})
+        dwa = next(j for j in _jobs(d) if j.planner == "dwa")
+        assert runner.run_job(dwa, d)["status"] == "ok"
+        print("torch" in sys.modules)
+        assert runner.run_job(dataclasses.replace(dwa, planner="mppi", params_json="{{}}"), d)["status"] == "ok"
+        import torch
+        print(torch.get_num_threads(), torch.get_num_interop_threads())
+        """
+    )
+    env = {k: v for k, v in os.environ.items() if k not in runner.WORKER_THREAD_ENV}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["False", "1", "1"], r.stdout

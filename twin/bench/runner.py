@@ -24,6 +24,7 @@ import json
 import multiprocessing
 import os
 import socket
+import sys
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -190,6 +191,7 @@ def run_job(job: Job, data_dir: Path) -> dict[str, Any]:
         timeout_s=job.timeout_s,
         world_factory=_worlds(),
     )
+    _torch_one_thread()
     t1 = time.perf_counter()
     record = metrics.Recorder()
     result = be.episode.run(step_observers=(record,))
@@ -278,16 +280,21 @@ class ResultsFile:
 # ---- executors ----
 
 
-@functools.lru_cache(maxsize=1)
-def _init_worker() -> None:
-    # one thread per worker: the workers are the parallelism, and torch's own pool would oversubscribe the cores.
-    # Once per process (Ray reuses its workers; torch refuses a second interop setting).
-    try:
-        import torch
-    except ImportError:
+_torch_configured = False
+
+
+def _torch_one_thread() -> None:
+    # one torch thread per worker: the workers are the parallelism, and torch's own pool would
+    # oversubscribe the cores. Set where a planner has loaded torch (after its episode is built,
+    # before it plans), so a DWA worker never pays torch's import; once per process (Ray reuses its
+    # workers; torch refuses a second interop setting).
+    global _torch_configured
+    torch = sys.modules.get("torch")
+    if torch is None or _torch_configured:
         return
     torch.set_num_threads(1)
     torch.set_num_interop_threads(1)
+    _torch_configured = True
 
 
 # One thread per worker for the native libraries too: DWA's numpy (OpenBLAS) otherwise spreads over
@@ -315,7 +322,7 @@ def _pool(jobs: list[Job], data_dir: Path, workers: int) -> Iterator[dict[str, A
 
 def _pool_rows(jobs: list[Job], data_dir: Path, workers: int) -> Iterator[dict[str, Any]]:
     ctx = multiprocessing.get_context("forkserver")
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         futures = [pool.submit(run_job, job, data_dir) for job in jobs]
         try:
             for future in cf.as_completed(futures):
@@ -372,7 +379,6 @@ def ray_runtime_env() -> dict[str, Any]:
 
 
 def _ray_job(job: Job, data_dir: str) -> dict[str, Any]:
-    _init_worker()
     return run_job(job, Path(data_dir))
 
 
