@@ -16,6 +16,7 @@ which in biwi_eth falls on every 6th frame, the original annotation instants.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import Counter
 from dataclasses import dataclass
@@ -105,6 +106,12 @@ class TrackSet:
     last_frame: int
     n_rows: int
     tracks: tuple[Track, ...]
+    sources: tuple[Path, ...] = ()  # the files of a superposed recording (`superpose`); () for one file
+
+    @property
+    def name(self) -> str:
+        """The file's name, or the names of a superposed recording's files joined by ' + '."""
+        return " + ".join(p.name for p in self.sources) if self.sources else self.path.name
 
     @property
     def ped_ids(self) -> np.ndarray:
@@ -117,6 +124,69 @@ class TrackSet:
             if t.ped_id == ped_id:
                 return t
         raise KeyError(f"{self.path}: no pedestrian {ped_id}")
+
+
+# A superposed recording numbers each file's people apart: ped id p of its k-th file becomes
+# k * SUPERPOSE_ID_STRIDE + p (the first file's ids are kept).
+SUPERPOSE_ID_STRIDE = 10_000
+
+
+def superpose(sets: list[TrackSet]) -> TrackSet:
+    """Several recordings replayed together on one clock, as one `TrackSet`.
+
+    Frame ids are kept, so the files' frame 0s coincide (the ETH/UCY files of one camera all count
+    from about 0); `first_frame` is the earliest of them and `path` the first file's. Ped ids are
+    renumbered (`SUPERPOSE_ID_STRIDE`); `sources` lists the files. Raises `DatasetError` naming the
+    file for one that cannot join: another format or frame step, frame ids off the common grid, or
+    a ped id of SUPERPOSE_ID_STRIDE or more.
+    """
+    if not sets:
+        raise ValueError("superpose: no recordings given")
+    first = sets[0]
+    start = min(t.first_frame for t in sets)
+    tracks: list[Track] = []
+    for k, t in enumerate(sets):
+        if t.fmt != first.fmt or t.frame_step != first.frame_step:
+            raise DatasetError(
+                t.path,
+                None,
+                f"format {t.fmt!r} with frame step {t.frame_step} cannot be superposed on {first.path.name} "
+                f"(format {first.fmt!r}, frame step {first.frame_step})",
+                "superpose recordings of one format and frame step",
+            )
+        if (t.first_frame - start) % t.frame_step:
+            raise DatasetError(
+                t.path,
+                int(t.tracks[0].lines.min()),
+                f"frame ids start at {t.first_frame}, off the grid of frame {start} plus multiples of {t.frame_step}",
+                "superposed recordings need frame ids on one grid",
+            )
+        big = [tr for tr in t.tracks if tr.ped_id >= SUPERPOSE_ID_STRIDE or tr.ped_id < 0]
+        if big:
+            raise DatasetError(
+                t.path,
+                int(big[0].lines[0]),
+                f"ped_id {big[0].ped_id} is outside 0..{SUPERPOSE_ID_STRIDE - 1}",
+                f"a superposed recording renumbers ped ids as file index x {SUPERPOSE_ID_STRIDE} + id",
+            )
+        tracks.extend(dataclasses.replace(tr, ped_id=k * SUPERPOSE_ID_STRIDE + tr.ped_id) for tr in t.tracks)
+    return TrackSet(
+        path=first.path,
+        fmt=first.fmt,
+        frame_step=first.frame_step,
+        first_frame=start,
+        last_frame=max(t.last_frame for t in sets),
+        n_rows=sum(t.n_rows for t in sets),
+        tracks=tuple(tracks),
+        sources=tuple(t.path for t in sets),
+    )
+
+
+def read_recording(paths: list[Path], fmt: TrackFormat = "eth_ucy") -> TrackSet:
+    """`read_tracks` of one file, or the `superpose` of several."""
+    if len(paths) == 1:
+        return read_tracks(paths[0], fmt)
+    return superpose([read_tracks(p, fmt) for p in paths])
 
 
 def _parse_int(token: str, value: float, path: Path, line: int, field: str) -> int:

@@ -138,3 +138,20 @@ def test_a_person_who_is_not_a_candidate_is_refused(data) -> None:
     other = next(t.ped_id for t in tracks.tracks if t.ped_id not in w.candidates)
     with pytest.raises(ValueError, match="not a candidate"):
         episodes.takeover(w, other, tracks)
+
+
+def test_a_superposed_window_replays_every_recording_and_replaces_its_person() -> None:
+    # a dense-tune window: the scenario lists the six files, the replaced person keeps their renumbered
+    # id, and the people on stage at the takeover come from several of the recordings
+    d = require_data_dir()
+    w = windows.split_windows(d, "tune-dense")[10]  # frame 1660, candidates 40030, 40036, 40037
+    be = episodes.build(w, 40036, "constant", {"v_mps": 0.5}, tangible=False, seed=1, data_dir=d, timeout_s=0.4)
+    sc = be.scenario
+    assert sc.people.dataset == windows.TUNE_FILES and sc.people.exclude_ids == (40036,)
+    # the takeover is the person's own sample: ped 36 of the fifth file (crowds_zara03_train) at frame 1730
+    zara03 = read_tracks(d / windows.TUNE_FILES[4]).track(36)
+    assert np.array_equal(be.takeover.start_xy, zara03.xy[np.searchsorted(zara03.frames, 1730)])
+    ids = be.episode.people_ids
+    assert 40036 not in ids and len({int(i) // 10_000 for i in ids}) >= 3
+    result = be.episode.run()
+    assert result.metrics["error"] is None

@@ -12,6 +12,7 @@ import pytest
 
 from tests.helpers import require_data_dir, write_people
 from twin.bench.windows import (
+    DENSE_TUNE_RECORDING,
     SPLITS,
     TUNE_FILES,
     UNIV_TEST_FILES,
@@ -20,6 +21,8 @@ from twin.bench.windows import (
     canonical_text,
     digest,
     file_windows,
+    recording_files,
+    recording_tracks,
     split_of,
     split_windows,
     univ_windows,
@@ -110,9 +113,27 @@ def test_the_tune_split_is_other_recordings_pinned():
     assert split_windows(data, "test") == univ_windows(data)
 
 
+def test_the_dense_tune_split_is_the_tune_recordings_superposed_pinned():
+    # one recording of the six tune files on one clock: 27 people on stage at a takeover on average
+    # (tune 11, test 48), candidates from every ZARA file, none from the test recordings
+    data = require_data_dir()
+    windows = split_windows(data, "tune-dense")
+    assert {w.file for w in windows} == {DENSE_TUNE_RECORDING} and recording_files(DENSE_TUNE_RECORDING) == TUNE_FILES
+    assert len(windows) == 95 and sum(len(w.candidates) for w in windows) == 135
+    # the file index of each candidate (ped id // 10000): ZARA 01, 02, 03 train, 03 val
+    assert Counter(c // 10_000 for w in windows for c in w.candidates) == {2: 39, 3: 41, 4: 45, 5: 10}
+    on_stage = []
+    for w in windows:
+        tracks = recording_tracks(data, w.file)
+        on_stage.append(sum(t.frames[0] <= w.observed_end_frame <= t.frames[-1] for t in tracks.tracks))
+    assert 25 < sum(on_stage) / len(on_stage) < 30
+    assert digest(windows) == "ab1cdaf67096f6194502bcef6eec8f93d0e7dec91c3a6dc03fdbbdc923e7809d"
+
+
 def test_every_window_file_has_one_split():
     assert {split_of(f) for f in UNIV_TEST_FILES} == {"test"}
     assert {split_of(f) for f in TUNE_FILES} == {"tune"}
+    assert split_of(DENSE_TUNE_RECORDING) == "tune-dense"
     with pytest.raises(ValueError, match="in no bench split"):
         split_of("eth/test/biwi_eth.txt")
 

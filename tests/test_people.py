@@ -24,7 +24,9 @@ from twin.people import (
     PeopleReplay,
     PeopleState,
     offstage_xy,
+    read_recording,
     read_tracks,
+    superpose,
 )
 
 REPO = Path(__file__).resolve().parents[1]
@@ -558,3 +560,40 @@ def test_people_bodies_rejects_bad_ids() -> None:
         PeopleBodies(model, data, np.array([0, 0]), 0.85)
     with pytest.raises(ValueError, match=r"\[0, 3\)"):
         PeopleBodies(model, data, np.array([0, 3]), 0.85)
+
+
+# ---------------------------------------------------------------------------------------------
+# Superposed recordings
+
+
+def test_superposed_files_keep_their_frames_and_number_people_apart(tmp_path: Path) -> None:
+    # the second file's ped 1 becomes 10001, its third 20001; frames (so the clock) are kept, and the
+    # earliest frame of any file is dataset time 0
+    a = read_tracks(write_tracks(tmp_path, HAND, "a.txt"))
+    b = read_tracks(write_tracks(tmp_path, "10 1 3.0 3.0\n20 1 3.4 3.0\n", "b.txt"))
+    c = read_tracks(write_tracks(tmp_path, "0 1 7.0 7.0\n10 1 7.0 7.4\n", "c.txt"))
+    s = superpose([a, b, c])
+    assert s.ped_ids.tolist() == [1, 2, 3, 10001, 20001]
+    assert (s.first_frame, s.last_frame, s.frame_step, s.n_rows) == (0, 60, 10, 14)
+    assert s.name == "a.txt + b.txt + c.txt" and s.path == a.path and s.sources == (a.path, b.path, c.path)
+    assert s.track(10001).frames.tolist() == [10, 20] and s.track(10001).xy.tolist() == [[3.0, 3.0], [3.4, 3.0]]
+    # replayed together: at t = 0.6 s (frame 15) b's person is halfway, (3.2, 3.0); a's ped 1 at (0.6, 0)
+    st = PeopleReplay(s, seconds_per_step=0.4, start_s=0.0, duration_s=10.0).state(0.6)
+    ids = PeopleReplay(s, seconds_per_step=0.4, start_s=0.0, duration_s=10.0).ids.tolist()
+    np.testing.assert_allclose(st.xy[ids.index(10001)], [3.2, 3.0], atol=1e-12)
+    np.testing.assert_allclose(st.xy[ids.index(1)], [0.6, 0.0], atol=1e-12)
+    one = read_recording([a.path])  # one file is just that file
+    assert one.sources == () and one.name == "a.txt" and one.ped_ids.tolist() == [1, 2, 3]
+
+
+def test_superposing_refuses_what_cannot_share_one_clock(tmp_path: Path) -> None:
+    a = read_tracks(write_tracks(tmp_path, HAND, "a.txt"))
+    coarse = read_tracks(write_tracks(tmp_path, "0 1 0 0\n20 1 1 0\n", "coarse.txt"))
+    with pytest.raises(DatasetError, match=r"coarse.txt: .*frame step 20 cannot be superposed on a.txt"):
+        superpose([a, coarse])
+    off = read_tracks(write_tracks(tmp_path, "5 1 0 0\n15 1 1 0\n", "off.txt"))
+    with pytest.raises(DatasetError, match=r"off.txt:1: frame ids start at 5, off the grid"):
+        superpose([a, off])
+    big = read_tracks(write_tracks(tmp_path, "0 1 0 0\n0 10000 2 2\n10 1 1 0\n10 10000 2 3\n", "big.txt"))
+    with pytest.raises(DatasetError, match=r"big.txt:2: ped_id 10000 is outside 0..9999"):
+        superpose([a, big])

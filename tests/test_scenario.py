@@ -117,6 +117,18 @@ BAD = [
         ["5:19", "people.dataset", "'..' is not allowed"],
     ),
     ("dataset_absolute", GOOD + "people: {dataset: /etc/passwd}\n", ["5:19", "people.dataset", "relative to the data"]),
+    ("dataset_empty_list", GOOD + "people: {dataset: []}\n", ["5:19", "people.dataset", "an empty list"]),
+    (
+        "dataset_one_of_a_list_escapes",
+        GOOD + "people: {dataset: [zara1/test/crowds_zara01.txt, ../x.txt]}\n",
+        ["5:19", "people.dataset", "'../x.txt': '..' is not allowed"],
+    ),
+    # biwi_eth's steps last 2/3 s, ZARA's 0.4 s: one clock cannot replay both
+    (
+        "datasets_of_two_time_bases",
+        GOOD + "people: {dataset: [zara1/test/crowds_zara01.txt, eth/test/biwi_eth.txt]}\n",
+        ["people.seconds_per_step", "different time bases (0.4 s, 0.666667 s per step)"],
+    ),
 ]
 
 
@@ -182,21 +194,32 @@ def test_people_path_resolution(tmp_path: Path) -> None:
     path.write_text(GOOD + "people: {dataset: univ/test/students003.txt}\n")
     sc, p = scenario.load(path)
     with pytest.raises(scenario.DataDirError, match="--data-dir DIR or set TWIN_DATA"):
-        scenario.people_path(sc, p, None)
+        scenario.people_paths(sc, p, None)
     with pytest.raises(scenario.DataDirError, match="does not exist"):
-        scenario.people_path(sc, p, tmp_path / "nope")
+        scenario.people_paths(sc, p, tmp_path / "nope")
     with pytest.raises(scenario.DataDirError, match="is not a directory"):
-        scenario.people_path(sc, p, path)
+        scenario.people_paths(sc, p, path)
     with pytest.raises(scenario.DataDirError, match="not found under"):
-        scenario.people_path(sc, p, tmp_path)
+        scenario.people_paths(sc, p, tmp_path)
     (tmp_path / "univ" / "test" / "students003.txt").mkdir(parents=True)
     with pytest.raises(scenario.DataDirError, match="is a directory, not a people file, under"):
-        scenario.people_path(sc, p, tmp_path)
+        scenario.people_paths(sc, p, tmp_path)
+    # a superposed list: every file is looked for, and named when missing
+    (tmp_path / "univ" / "test" / "students003.txt").rmdir()
+    for f in ("zara1/a.txt", "zara2/b.txt"):
+        (tmp_path / f).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / f).write_text("0 1 0 0\n")
+    path.write_text(GOOD + "people: {dataset: [zara1/a.txt, zara2/b.txt]}\n")
+    sc, p = scenario.load(path)
+    assert scenario.people_paths(sc, p, tmp_path) == (tmp_path / "zara1/a.txt", tmp_path / "zara2/b.txt")
+    (tmp_path / "zara2/b.txt").unlink()
+    with pytest.raises(scenario.DataDirError, match="people.dataset 'zara2/b.txt' not found under"):
+        scenario.people_paths(sc, p, tmp_path)
     (tmp_path / "crowd").mkdir()
     path.write_text(GOOD + "people: {file: crowd}\n")
     sc, p = scenario.load(path)
     with pytest.raises(scenario.DataDirError, match="people.file 'crowd' is a directory"):
-        scenario.people_path(sc, p, None)
+        scenario.people_paths(sc, p, None)
 
 
 def test_validation_imports_no_mujoco() -> None:

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner.tracks import DatasetError, Track, TrackFormat, TrackSet, read_tracks
+from planner.tracks import DatasetError, Track, TrackFormat, TrackSet, read_recording, read_tracks, superpose
 from twin import names
 from twin import scenario as scenario_mod
 from twin.scenario import Scenario
@@ -39,6 +39,8 @@ __all__ = [
     "TrackFormat",
     "TrackSet",
     "read_tracks",
+    "read_recording",
+    "superpose",
     "PeopleState",
     "PeopleReplay",
     "PeopleBodies",
@@ -202,7 +204,7 @@ class PeopleReplay:
             if hit.size == 0:
                 raise ValueError(
                     f"PeopleReplay: hide_after_s names ped_id {ped}, who is not in the window "
-                    f"[{self.start_s}, {self.start_s + self.duration_s}] s of {tracks.path}"
+                    f"[{self.start_s}, {self.start_s + self.duration_s}] s of {tracks.name}"
                 )
             self._hide_after[hit[0]] = float(t)
 
@@ -401,14 +403,14 @@ def replay_of(
     if p is None:
         return None
     if tracks is None:
-        tracks = read_tracks(scenario_mod.people_path(scenario, scenario_path, data_dir), p.format)
+        tracks = read_recording(list(scenario_mod.people_paths(scenario, scenario_path, data_dir)), p.format)
     source = "people.dataset" if p.dataset is not None else "people.file"
     length_s = (tracks.last_frame - tracks.first_frame) / tracks.frame_step * p.seconds_per_step
     if p.start_s > length_s:
         raise scenario_mod.FieldError(
             ("people", "start_s"),
             (
-                f"{p.start_s:g} s is past the end of {tracks.path.name} ({length_s:g} s at seconds_per_step "
+                f"{p.start_s:g} s is past the end of {tracks.name} ({length_s:g} s at seconds_per_step "
                 f"{p.seconds_per_step:g}): nobody would be replayed; give a start_s in [0, {length_s:g}]"
             ),
         )
@@ -416,7 +418,7 @@ def replay_of(
     if unknown:
         raise scenario_mod.FieldError(
             ("people", "exclude_ids"),
-            (f"{unknown} are not pedestrian ids of {tracks.path.name} (the {source}); check the ids"),
+            (f"{unknown} are not pedestrian ids of {tracks.name} (the {source}); check the ids"),
         )
     if p.exclude_ids:
         tracks = dataclasses.replace(tracks, tracks=tuple(tr for tr in tracks.tracks if tr.ped_id not in p.exclude_ids))
@@ -432,7 +434,7 @@ def replay_of(
         raise scenario_mod.FieldError(
             ("people", "start_s"),
             (
-                f"nobody of {tracks.path.name} is on stage in its [{p.start_s:g}, {replay.end_s:g}] s (the recording "
+                f"nobody of {tracks.name} is on stage in its [{p.start_s:g}, {replay.end_s:g}] s (the recording "
                 f"spans 0 - {length_s:g} s); choose another start_s or duration_s"
             ),
         )

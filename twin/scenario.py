@@ -132,9 +132,13 @@ HISTORY_DT_S = tracks.STEP_S  # the benchmark's step, which the learned predicto
 class People(_Model):
     """Replayed people: a dataset file (under the data directory) or a file next to the scenario."""
 
-    dataset: str | None = Field(
+    dataset: str | tuple[str, ...] | None = Field(
         None,
-        description="path relative to the data directory (--data-dir or TWIN_DATA), inside it (no '..', not absolute)",
+        description=(
+            "path relative to the data directory (--data-dir or TWIN_DATA), inside it (no '..', not absolute); "
+            "a list of such paths replays those recordings together on one clock (superposed: the k-th "
+            "file's ped id p becomes k * 10000 + p, as exclude_ids and the logs name them)"
+        ),
     )
     file: str | None = Field(None, description="path relative to this scenario file")
     format: Literal["eth_ucy", "obsmat"] = Field(
@@ -165,23 +169,38 @@ class People(_Model):
         # own check is not in info.data, so it is reported once, at its field, not again here
         if value is None:
             source = info.data.get("dataset") or info.data.get("file") or ""
-            return tracks.seconds_per_step(source)
+            files = (source,) if isinstance(source, str) else source
+            steps = {tracks.seconds_per_step(f) for f in files}
+            if len(steps) > 1:
+                raise ValueError(
+                    f"the superposed datasets {list(files)} have different time bases "
+                    f"({', '.join(f'{x:g} s' for x in sorted(steps))} per step); superpose files of one, "
+                    "or give seconds_per_step"
+                )
+            return steps.pop()
         return value
 
-    @field_validator("dataset")
+    @field_validator("dataset", mode="before")
     @classmethod
-    def _inside_data_dir(cls, value: str | None) -> str | None:
+    def _inside_data_dir(cls, value: Any) -> Any:
         # a dataset names a file of the data directory; a path out of it would quietly read
-        # whatever it points at, and an absolute one would ignore --data-dir
+        # whatever it points at, and an absolute one would ignore --data-dir. Checked before the
+        # type, so that a wrong type is one error here, not one per member of the union.
         if value is None:
             return value
-        if not value or Path(value).is_absolute() or value.startswith("~"):
-            raise ValueError(
-                f"{value!r} must be a path relative to the data directory (e.g. "
-                "univ/test/students003.txt); for a file of your own use 'file' (relative to the scenario)"
-            )
-        if ".." in Path(value).parts:
-            raise ValueError(f"{value!r}: '..' is not allowed in a dataset path (it could leave the data directory)")
+        many = isinstance(value, (list, tuple))
+        if not (isinstance(value, str) or (many and all(isinstance(v, str) for v in value))):
+            raise ValueError(f"{value!r} is not a path relative to the data directory, nor a list of such paths")
+        if many and not value:
+            raise ValueError("an empty list: give one path, or the list of recordings to superpose")
+        for one in value if many else (value,):
+            if not one or Path(one).is_absolute() or one.startswith("~"):
+                raise ValueError(
+                    f"{one!r} must be a path relative to the data directory (e.g. "
+                    "univ/test/students003.txt); for a file of your own use 'file' (relative to the scenario)"
+                )
+            if ".." in Path(one).parts:
+                raise ValueError(f"{one!r}: '..' is not allowed in a dataset path (it could leave the data directory)")
         return value
 
     @model_validator(mode="after")
@@ -544,26 +563,31 @@ class DataDirError(ValueError):
     """The dataset directory is missing or does not hold the file a scenario names."""
 
 
-def people_path(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> Path:
-    """Where the scenario's people file is: under `data_dir` for datasets, next to the file otherwise."""
+def people_paths(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> tuple[Path, ...]:
+    """Where the scenario's people files are: under `data_dir` for datasets (several for a superposed
+    list), next to the scenario file otherwise."""
     assert scenario.people is not None
     if scenario.people.file is not None:
         p = (scenario_path.parent / scenario.people.file).resolve()
         if not p.is_file():
             what = "is a directory, not a people file" if p.is_dir() else "not found"
             raise DataDirError(f"{scenario_path}: people.file {scenario.people.file!r} {what} (looked for {p})")
-        return p
+        return (p,)
+    dataset = scenario.people.dataset
     if data_dir is None:
         raise DataDirError(
-            f"{scenario_path}: people.dataset {scenario.people.dataset!r} needs the ETH/UCY data directory; "
+            f"{scenario_path}: people.dataset {dataset!r} needs the ETH/UCY data directory; "
             "pass --data-dir DIR or set TWIN_DATA=DIR (the folder holding eth/ hotel/ univ/ zara1/ zara2/)"
         )
     check_data_dir(data_dir)
-    p = (data_dir / scenario.people.dataset).resolve()
-    if not p.is_file():
-        what = "is a directory, not a people file," if p.is_dir() else "not found"
-        raise DataDirError(f"{scenario_path}: people.dataset {scenario.people.dataset!r} {what} under {data_dir}")
-    return p
+    paths = []
+    for one in (dataset,) if isinstance(dataset, str) else dataset:
+        p = (data_dir / one).resolve()
+        if not p.is_file():
+            what = "is a directory, not a people file," if p.is_dir() else "not found"
+            raise DataDirError(f"{scenario_path}: people.dataset {one!r} {what} under {data_dir}")
+        paths.append(p)
+    return tuple(paths)
 
 
 def data_dir_of(arg: Path | None) -> Path | None:

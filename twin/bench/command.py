@@ -1,11 +1,12 @@
 """`twin bench`: the paper's UNIV benchmark for one or more planners, resumable, on every core or on Ray.
 
-    twin bench [PLANNER ... | --file BENCH.yaml] [--split test|tune] [--reps 10] [--windows N|all] [--seed S]
+    twin bench [PLANNER ... | --file BENCH.yaml] [--split test|tune|tune-dense] [--reps 10] [--windows N|all] [--seed S]
                [--workers N] [--ray ADDRESS|auto] [--out DIR] [--tangible] [--video-worst K] [--data-dir DIR]
                [--no-progress] [--schema]
 
 `--split tune` runs the same protocol on the recordings planners may be tuned on (ZARA, uni_examples;
-`twin.bench.windows.SPLITS`), never on the paper's test windows.
+`twin.bench.windows.SPLITS`), never on the paper's test windows; `--split tune-dense` on those
+recordings replayed together, a crowd nearer the test's density.
 
 Rows go to DIR/results.jsonl (default renders/bench), one per episode; rerunning the same command
 resumes, running only the episodes without a row. Exit status 0 when every episode has its row,
@@ -28,7 +29,11 @@ from planner import atomic
 EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_PLANNERS = ("mppi",)
-SPLIT_NAMES = ("test", "tune")  # twin.bench.windows.SPLITS' keys (a test holds them equal; this module stays light)
+SPLIT_NAMES = (
+    "test",
+    "tune",
+    "tune-dense",
+)  # twin.bench.windows.SPLITS' keys (a test holds them equal; this module stays light)
 
 
 def add_parser(sub: Any) -> None:
@@ -56,7 +61,7 @@ def add_parser(sub: Any) -> None:
         "--split",
         choices=SPLIT_NAMES,
         default=None,
-        help="the paper's 412 UNIV test windows, or the tuning windows (ZARA, uni_examples) [test]",
+        help="the paper's 412 UNIV test windows, the tuning windows (ZARA, uni_examples) or those superposed [test]",
     )
     p.add_argument("--reps", type=int, default=None, help="repetitions: seeded picks of the replaced person [10]")
     p.add_argument("--windows", default=None, metavar="N|all", help="a seeded subset of N windows (quick looks) [all]")

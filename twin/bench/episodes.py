@@ -35,10 +35,10 @@ import numpy as np
 
 from twin import scenario as scenario_mod
 from twin import yamlsrc
-from twin.bench.windows import GOAL_STEP, STEP_S, TAKEOVER_STEP, Window
+from twin.bench.windows import GOAL_STEP, STEP_S, TAKEOVER_STEP, Window, recording_files, recording_tracks
 from twin.episode import Episode
 from twin.observe import RobotPast
-from twin.people import TrackSet, read_tracks
+from twin.people import TrackSet
 from twin.world import World
 from twin.world import build as world_build
 
@@ -67,21 +67,21 @@ class Takeover:
 
 
 @functools.lru_cache(maxsize=8)
-def _tracks(path: Path) -> TrackSet:
-    # one read per data file and process: every window of a file replays the same tracks
-    return read_tracks(path)
+def _tracks(data_dir: Path, file: str) -> TrackSet:
+    # one read per recording and process: every window of a recording replays the same tracks
+    return recording_tracks(data_dir, file)
 
 
 def _person(tracks: TrackSet, ped_id: int, frames: np.ndarray) -> np.ndarray:
     """(len(frames), 2) positions of `ped_id` at those frames (all must be samples of the track)."""
     track = next((t for t in tracks.tracks if t.ped_id == ped_id), None)
     if track is None:
-        raise ValueError(f"{tracks.path}: ped {ped_id} is not in the file")
+        raise ValueError(f"{tracks.name}: ped {ped_id} is not in the recording")
     index = np.searchsorted(track.frames, frames)
     if (index >= len(track.frames)).any() or not np.array_equal(
         track.frames[np.minimum(index, len(track.frames) - 1)], frames
     ):
-        raise ValueError(f"{tracks.path}: ped {ped_id} is not present at every frame {frames[0]}..{frames[-1]}")
+        raise ValueError(f"{tracks.name}: ped {ped_id} is not present at every frame {frames[0]}..{frames[-1]}")
     return track.xy[index]
 
 
@@ -135,7 +135,8 @@ def scenario(
     v = min(max(take.speed_mps, max(limits.v_min_mps, 0.0)), limits.v_max_mps)
     w = min(max(take.yaw_rate_radps, -limits.w_max_radps), limits.w_max_radps)
     step = (window.observed_end_frame - window.start_frame) // TAKEOVER_STEP
-    stem = Path(window.file).stem
+    files = recording_files(window.file)
+    stem = Path(files[0]).stem if len(files) == 1 else "superposed"
     doc = {
         "version": 1,
         "name": f"bench_{stem}_{window.start_frame}_ped{take.ped_id}",
@@ -153,7 +154,7 @@ def scenario(
         },
         "goal": {"x": float(take.goal_xy[0]), "y": float(take.goal_xy[1]), "tolerance_m": TWIN_GOAL_TOLERANCE_M},
         "people": {
-            "dataset": window.file,
+            "dataset": files[0] if len(files) == 1 else files,
             "seconds_per_step": STEP_S,
             "start_s": (window.observed_end_frame - first_frame) / step * STEP_S,
             "exclude_ids": (take.ped_id,),
@@ -189,11 +190,12 @@ def build(
 ) -> BenchEpisode:
     """Read the window's data file (once per process), make the scenario and build its episode
     (`world_factory`: `twin.bench.worlds.WorldCache` to reuse compiled worlds)."""
-    path = (Path(data_dir) / window.file).resolve()
-    tracks = _tracks(path)
+    data_dir = Path(data_dir).resolve()
+    tracks = _tracks(data_dir, window.file)
     take = takeover(window, ped_id, tracks)
     sc = scenario(
         window, take, planner, params, tangible=tangible, seed=seed, first_frame=tracks.first_frame, timeout_s=timeout_s
     )
     past = RobotPast(take.observed_xy[:-1], STEP_S)  # the person's observed steps before the takeover
-    return BenchEpisode(window, take, sc, Episode.build(sc, path, Path(data_dir), tracks, world_factory, past))
+    where = data_dir / recording_files(window.file)[0]  # what errors name as the scenario's place
+    return BenchEpisode(window, take, sc, Episode.build(sc, where, data_dir, tracks, world_factory, past))

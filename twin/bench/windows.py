@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.people import read_tracks
+from twin.people import TrackSet, read_recording
 
 # Bump when a rule below changes, so results made under other rules are never mixed with these.
 WINDOWS_VERSION = 1
@@ -45,6 +45,11 @@ TUNE_FILES = (
     "univ/train/crowds_zara03_train.txt",
     "univ/val/crowds_zara03_val.txt",
 )
+# Not the test either: the same recordings replayed together (`recording_files`), for a crowd nearer the
+# test's density. ZARA 01-03 were filmed by one camera and uni_examples at the UNIV site, and the UCY
+# files share one frame (SOURCE.md), so the people walk one floor; they do not see each other.
+DENSE_TUNE_RECORDING = "+".join(TUNE_FILES)
+RECORDING_SEP = "+"
 STEP_S = 0.4  # one dataset step (the files' 10 frame ids) in seconds
 TAKEOVER_STEP = 7  # last observed step: steps 0..7 (8 positions, 3.2 s) are observed
 GOAL_STEP = 56  # the person's position here is the robot's goal (7 observed + 50 - 1)
@@ -64,6 +69,7 @@ class Split:
 SPLITS = {
     "test": Split(UNIV_TEST_FILES, MIN_CANDIDATES),  # the paper's 412 windows
     "tune": Split(TUNE_FILES, 1),  # for tuning; never the test recordings
+    "tune-dense": Split((DENSE_TUNE_RECORDING,), 1),  # the tune recordings superposed
 }
 
 
@@ -92,7 +98,7 @@ def file_windows(data_dir: Path, file: str, min_candidates: int = MIN_CANDIDATES
 
     Raises `twin.people.DatasetError` (file and line) for a file that cannot be read.
     """
-    tracks = read_tracks(Path(data_dir) / file)
+    tracks = recording_tracks(data_dir, file)
     step = tracks.frame_step
     n_steps = (tracks.last_frame - tracks.first_frame) // step + 1
     # Everyone on the file's time grid: present[k, p] and xy[k, p] at frame first_frame + k * step.
@@ -129,6 +135,18 @@ def file_windows(data_dir: Path, file: str, min_candidates: int = MIN_CANDIDATES
             )
         )
     return tuple(windows)
+
+
+def recording_files(file: str) -> tuple[str, ...]:
+    """The data files of a window's recording: one file, or those a superposed recording joins with
+    '+' (replayed together on one clock, the k-th file's ped id p numbered k * 10000 + p:
+    `planner.tracks.superpose`)."""
+    return tuple(file.split(RECORDING_SEP))
+
+
+def recording_tracks(data_dir: Path, file: str) -> TrackSet:
+    """The tracks of a window's recording (`recording_files`), `file` relative to `data_dir`."""
+    return read_recording([Path(data_dir) / f for f in recording_files(file)])
 
 
 def univ_windows(data_dir: Path) -> tuple[Window, ...]:
