@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -109,6 +110,24 @@ def test_split_tune_runs_the_tuning_windows(tmp_path: Path, capsys) -> None:
     (row,) = runner.read_rows(out / "results.jsonl")
     assert row["split"] == "tune" and row["file"] in windows.TUNE_FILES
     assert "1 episodes (1 tune windows x 1 reps x 1 planners)" in capsys.readouterr().err
+
+
+def test_split_tune_dense_runs_the_superposed_recording(tmp_path: Path, capsys) -> None:
+    d = require_data_dir()
+    out = tmp_path / "bench"
+    assert cli.main(_one_episode(d, out, "--split", "tune-dense", "--workers", "1")) == 0
+    (row,) = runner.read_rows(out / "results.jsonl")
+    assert row["split"] == "tune-dense" and row["file"] == windows.DENSE_TUNE_RECORDING and row["status"] == "ok"
+
+
+def test_results_of_another_bench_version_exit_2_before_any_episode(tmp_path: Path, capsys) -> None:
+    d = require_data_dir()
+    out = tmp_path / "bench"
+    out.mkdir()
+    (out / "results.jsonl").write_text(json.dumps({"bench_version": 2, "file": "x"}) + "\n")
+    assert cli.main(_one_episode(d, out)) == 2
+    assert "line 1 is a row of bench version 2" in capsys.readouterr().err
+    assert (out / "results.jsonl").read_text().count("\n") == 1
 
 
 @pytest.mark.parametrize(

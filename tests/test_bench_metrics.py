@@ -105,12 +105,20 @@ def test_a_collision_after_the_goal_does_not_count_for_the_paper() -> None:
     assert not row["timeout"]
 
 
-def test_a_start_inside_a_person_is_a_collision_at_the_first_instant() -> None:
+def test_a_start_beside_a_person_is_no_collision_but_the_next_instant_is() -> None:
+    # the authors check after each 0.4 s step and evaluate from step 8 on: 0.17 m at the takeover (t = 0)
+    # does not count; 0.17 m at t = 0.4 s, the first step's end, does
     near = [0.17] + [5.0] * 9
     row = metrics.episode_metrics(
         _result(), _record([(0.0, 0.0)] * 10, near), np.array([9.0, 0.0]), person_path_m=9.0, timeout_s=0.9
     )
-    assert row["coll21_instants"] and row["first_coll21_instants_s"] == 0.0
+    assert not row["coll21_instants"] and not row["coll31_instants"] and row["first_coll21_instants_s"] is None
+    assert row["min_dist_instants_m"] == 5.0 and row["timeout"]  # t = 0.4 and 0.8 s only
+    near[4] = 0.17
+    row = metrics.episode_metrics(
+        _result(), _record([(0.0, 0.0)] * 10, near), np.array([9.0, 0.0]), person_path_m=9.0, timeout_s=0.9
+    )
+    assert row["coll21_instants"] and row["first_coll21_instants_s"] == pytest.approx(0.4)
     assert not row["timeout"] and not row["success"]  # the authors count a collided timeout as neither
 
 

@@ -79,13 +79,15 @@ def test_pool_rows_equal_for_one_and_two_workers_and_resume_has_no_duplicates(se
     assert _sorted(resumed) == _sorted(rows1)
 
 
-def test_an_overlapping_start_is_a_collision_and_with_tangible_people_its_own_status(setup) -> None:
+def test_an_overlapping_start_runs_and_with_tangible_people_is_its_own_status(setup) -> None:
     d, jobs = setup
     job = next(j for j in jobs if j.window.start_frame == 1000 and j.planner == "constant" and j.rep == 0)
-    # rep 0 of seed 7 replaces ped 359 or 360, who walk 0.172 m apart at the takeover
+    # rep 0 of seed 7 replaces ped 359 or 360, who walk 0.172 m apart at the takeover: not a collision at
+    # t = 0 (the authors' rule), but the constant planner is still within 0.2 m at the next instant
     assert job.ped_id in (359, 360)
     row = runner.run_job(job, d)
-    assert row["status"] == "ok" and row["coll21_instants"] and row["first_coll21_instants_s"] == 0.0
+    assert row["status"] == "ok" and row["coll21_instants"] and row["first_coll21_instants_s"] == 0.4
+    assert row["bench_version"] == runner.BENCH_VERSION == 3
     tangible = runner.jobs(
         [job.window], [("constant", {"v_mps": 0.5, "w_radps": 0.1})], seed=7, reps=1, tangible=True, timeout_s=TIMEOUT_S
     )[0]
@@ -179,3 +181,19 @@ def test_a_worker_loads_torch_only_for_a_planner_that_needs_it_and_then_on_one_t
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["False", "1", "1"], r.stdout
+
+
+def test_rows_of_another_bench_version_are_never_appended_to_or_pooled(setup, tmp_path: Path) -> None:
+    d, jobs = setup
+    old = tmp_path / "old.jsonl"
+    assert runner.run(jobs[:2], d, old, workers=1) == 2
+    rows = runner.read_rows(old)
+    rows[0]["bench_version"] = 2
+    old.write_text("".join(json.dumps(r) + "\n" for r in rows[:1]))
+    says = r"old.jsonl: line 1 is a row of bench version 2, and this twin runs version 3"
+    with pytest.raises(ValueError, match=says):
+        runner.run(jobs, d, old, workers=1)
+    assert len(runner.read_rows(old)) == 1  # nothing appended
+    old.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    with pytest.raises(ValueError, match=r"rows of bench versions \[2, 3\] in one file"):
+        runner.read_rows(old)

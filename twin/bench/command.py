@@ -176,7 +176,9 @@ def main(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     jobs = runner.jobs(chosen, planners, seed=args.seed, reps=args.reps, tangible=args.tangible)
     try:
-        done = {runner.row_key(r) for r in runner.read_rows(results)}
+        existing = runner.read_rows(results)
+        runner.check_version(existing, results)
+        done = {runner.row_key(r) for r in existing}
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

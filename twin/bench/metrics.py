@@ -2,10 +2,11 @@
 
 Two evaluations side by side, labelled by suffix:
 - `_instants`: the paper's (the authors' code, README.md "For the takeover"): centre distances at the
-  dataset's 0.4 s instants (episode times k x 0.4 s; t = 0 is the takeover, itself an instant);
-  coll<0.21 / coll<0.31 are the code's distances < 0.2 m / < 0.3 m (the paper labels them 0.21 and
-  0.31), over the paper's episode: up to the first control step within the authors' 0.5 m of the goal,
-  or the timeout.
+  dataset's 0.4 s instants after the takeover (episode times k x 0.4 s, k >= 1: the code checks after
+  each of its steps, and its evaluation slices the robot's positions from step 8 on, so a start beside
+  someone is not a collision); coll<0.21 / coll<0.31 are the code's distances < 0.2 m / < 0.3 m (the
+  paper labels them 0.21 and 0.31), over the paper's episode: up to the first control step within the
+  authors' 0.5 m of the goal, or the timeout.
 - `_steps`: the twin's, from the episode's own metrics: centre distances < 0.21 m / < 0.31 m at every
   control step of the whole episode (which runs to 0.3 m of the goal).
 
@@ -124,6 +125,7 @@ def episode_metrics(
     nearest = np.array(record.nearest_m)
     to_goal = np.hypot(*(xy - np.asarray(goal_xy)).T)
     instant = np.abs(t / STEP_S - np.round(t / STEP_S)) < 1e-6
+    checked = instant & (t > STEP_S / 2)  # the instants the collision rule looks at: not the takeover
     out: dict[str, Any] = {}
     ends = {}
     for tol in GOAL_TOLERANCES_M:
@@ -131,14 +133,14 @@ def episode_metrics(
         at = _first((to_goal < tol) & (t <= timeout_s + 1e-9))
         ends[key] = len(t) - 1 if at is None else at
         span = np.arange(len(t)) <= ends[key]
-        collided = bool(np.any(nearest[span & instant] < COLLISION_M[0]))
+        collided = bool(np.any(nearest[span & checked] < COLLISION_M[0]))
         out[f"reached_{key}"] = at is not None
         out[f"time_to_goal_{key}_s"] = None if at is None else float(t[at])
         out[f"success_{key}"] = at is not None and not collided
     # the paper's episode: to 0.5 m of the goal or the timeout
     span = np.arange(len(t)) <= ends["05"]
-    paper = span & instant
-    first = {c: _first(paper & (nearest < c)) for c in COLLISION_M}
+    paper = span & instant  # the robot's path is sampled from the takeover on, as the person's is
+    first = {c: _first(span & checked & (nearest < c)) for c in COLLISION_M}
     coll20, coll30 = (first[c] is not None for c in COLLISION_M)
     sampled = np.vstack([xy[paper], xy[ends["05"]]]) if not instant[ends["05"]] else xy[paper]
     ratio = path_ratio(sampled, person_path_m)
@@ -150,7 +152,7 @@ def episode_metrics(
             "coll31_instants": coll30,
             "first_coll21_instants_s": None if first[COLLISION_M[0]] is None else float(t[first[COLLISION_M[0]]]),
             "first_coll31_instants_s": None if first[COLLISION_M[1]] is None else float(t[first[COLLISION_M[1]]]),
-            "min_dist_instants_m": _finite(float(nearest[paper].min())) if paper.any() else None,
+            "min_dist_instants_m": _finite(float(nearest[span & checked].min())) if (span & checked).any() else None,
             "coll21_steps": bool(m["collision_021"]),
             "coll31_steps": bool(m["collision_031"]),
             "min_dist_steps_m": m["min_person_distance_m"],

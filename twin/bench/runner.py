@@ -38,7 +38,9 @@ from twin.bench import episodes, metrics, worlds
 from twin.bench.picks import REPETITIONS, pick
 from twin.bench.windows import WINDOWS_VERSION, Window, split_of
 
-BENCH_VERSION = 2  # the rows' layout and the protocol of twin/bench; bump when either changes (2: split, pred_*)
+# the rows' layout and the protocol of twin/bench; bump when either changes (2: split, pred_*; 3: the
+# takeover instant is not a collision instant, as in the authors' code)
+BENCH_VERSION = 3
 WALL_CLOCK_FIELDS = (
     "wall_s",
     "setup_s",
@@ -221,6 +223,18 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def check_version(rows: list[dict[str, Any]], path: Path) -> None:
+    """ValueError unless every row is of this BENCH_VERSION: a bench never appends rows of one protocol
+    to those of another (its resumed jobs would keep the old rule)."""
+    for i, row in enumerate(rows, start=1):
+        if row.get("bench_version") != BENCH_VERSION:
+            raise ValueError(
+                f"{path}: line {i} is a row of bench version {row.get('bench_version')}, and this twin runs "
+                f"version {BENCH_VERSION} (BENCH_VERSION in twin/bench/runner.py says what changed); "
+                "write to another --out"
+            )
+
+
 def _scan(path: Path) -> tuple[list[dict[str, Any]], int]:
     """(rows, length in bytes of the complete lines that hold them)."""
     data = path.read_bytes()
@@ -237,6 +251,10 @@ def _scan(path: Path) -> tuple[list[dict[str, Any]], int]:
                 f"{path}: line {len(rows) + 1} is not a JSON row; the file is not a bench results file, or was edited"
             ) from None
         good += len(line)
+    versions = {r.get("bench_version") for r in rows}
+    if len(versions) > 1:
+        mixed = sorted(versions, key=str)
+        raise ValueError(f"{path}: rows of bench versions {mixed} in one file, which are never pooled")
     return rows, good
 
 
@@ -248,6 +266,7 @@ class ResultsFile:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         rows, self._good = _scan(self.path) if self.path.exists() else ([], 0)
+        check_version(rows, self.path)
         self._f: Any = None
         self.done = {row_key(r) for r in rows}
 
