@@ -123,7 +123,7 @@ class TrackSet:
         for t in self.tracks:
             if t.ped_id == ped_id:
                 return t
-        raise KeyError(f"{self.path}: no pedestrian {ped_id}")
+        raise KeyError(f"{self.name}: no pedestrian {ped_id}")
 
 
 # A superposed recording numbers each file's people apart: ped id p of its k-th file becomes
@@ -134,15 +134,20 @@ SUPERPOSE_ID_STRIDE = 10_000
 def superpose(sets: list[TrackSet]) -> TrackSet:
     """Several recordings replayed together on one clock, as one `TrackSet`.
 
-    Frame ids are kept, so the files' frame 0s coincide (the ETH/UCY files of one camera all count
-    from about 0); `first_frame` is the earliest of them and `path` the first file's. Ped ids are
+    Frame ids are kept, so the files' frame 0s coincide (each UCY recording's whole file counts from
+    0 or 10; a train or val cut does not start at 0, so superpose whole recordings); `first_frame` is
+    the earliest of them and `path` the first file's. Ped ids are
     renumbered (`SUPERPOSE_ID_STRIDE`); `sources` lists the files. Raises `DatasetError` naming the
-    file for one that cannot join: another format or frame step, frame ids off the common grid, or
-    a ped id of SUPERPOSE_ID_STRIDE or more.
+    file for one that cannot join: given twice, another format or frame step, frame ids off the
+    common grid, or a ped id of SUPERPOSE_ID_STRIDE or more.
     """
     if not sets:
         raise ValueError("superpose: no recordings given")
     first = sets[0]
+    paths = [t.path.resolve() for t in sets]
+    twice = next((t for t, p in zip(sets, paths) if paths.count(p) > 1), None)
+    if twice is not None:
+        raise DatasetError(twice.path, None, "given twice", "superpose each recording once")
     start = min(t.first_frame for t in sets)
     tracks: list[Track] = []
     for k, t in enumerate(sets):

@@ -144,14 +144,14 @@ def test_a_superposed_window_replays_every_recording_and_replaces_its_person() -
     # a dense-tune window: the scenario lists the six files, the replaced person keeps their renumbered
     # id, and the people on stage at the takeover come from several of the recordings
     d = require_data_dir()
-    w = windows.split_windows(d, "tune-dense")[10]  # frame 1660, candidates 40030, 40036, 40037
-    be = episodes.build(w, 40036, "constant", {"v_mps": 0.5}, tangible=False, seed=1, data_dir=d, timeout_s=0.4)
+    w = windows.split_windows(d, "tune-dense")[10]  # frame 1660, candidates 30030, 30036, 30037
+    be = episodes.build(w, 30036, "constant", {"v_mps": 0.5}, tangible=False, seed=1, data_dir=d, timeout_s=0.4)
     sc = be.scenario
-    assert sc.people.dataset == windows.TUNE_FILES and sc.people.exclude_ids == (40036,)
-    # the takeover is the person's own sample: ped 36 of the fifth file (crowds_zara03_train) at frame 1730
-    zara03 = read_tracks(d / windows.TUNE_FILES[4]).track(36)
+    assert sc.people.dataset == windows.DENSE_TUNE_FILES and sc.people.exclude_ids == (30036,)
+    # the takeover is the person's own sample: ped 36 of the fourth file (crowds_zara03) at frame 1730
+    zara03 = read_tracks(d / windows.DENSE_TUNE_FILES[3]).track(36)
     assert np.array_equal(be.takeover.start_xy, zara03.xy[np.searchsorted(zara03.frames, 1730)])
     ids = be.episode.people_ids
-    assert 40036 not in ids and len({int(i) // 10_000 for i in ids}) >= 3
+    assert 30036 not in ids and len({int(i) // 10_000 for i in ids}) >= 3
     result = be.episode.run()
     assert result.metrics["error"] is None

@@ -10,7 +10,7 @@ import pytest
 from PIL import Image
 
 from twin import cli
-from twin.bench import paper
+from twin.bench import paper, runner
 
 
 def _row(
@@ -18,7 +18,7 @@ def _row(
 ) -> dict:
     return {
         "file": file, "planner": planner, "params_sha256": "0" * 64, "params": {}, "status": "ok", "window": i,
-        "rep": 0,
+        "rep": 0, "bench_version": runner.BENCH_VERSION,
         "success": success, "success_03": success, "coll21_instants": coll, "coll31_instants": coll,
         "coll21_steps": coll, "coll31_steps": coll, "timeout": not success and not coll, "fb": ratio > 1.25,
         "person_contact": False, "path_ratio": ratio, "time_to_goal_05_s": 20.0 + i if success else None,

@@ -15,7 +15,7 @@ import pytest
 
 from tests.helpers import REPO, require_data_dir
 from twin import regress
-from twin.bench import runner, windows
+from twin.bench import runner, summary, windows
 
 # short episodes keep the pool test brief; dwa and constant plan in a few ms
 TIMEOUT_S = 1.2
@@ -194,6 +194,10 @@ def test_rows_of_another_bench_version_are_never_appended_to_or_pooled(setup, tm
     with pytest.raises(ValueError, match=says):
         runner.run(jobs, d, old, workers=1)
     assert len(runner.read_rows(old)) == 1  # nothing appended
-    old.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    with pytest.raises(ValueError, match=r"rows of bench versions \[2, 3\] in one file"):
-        runner.read_rows(old)
+    # a file an older twin wrote with both: read, and never pooled (the old rows' line says its version)
+    fresh = dict(rows[0], bench_version=runner.BENCH_VERSION)
+    old.write_text("".join(json.dumps(r) + "\n" for r in (rows[0], fresh)))
+    lines = summary.summarize(runner.read_rows(old))
+    h = rows[0]["params_sha256"][:8]
+    assert sorted(lines) == [f"{rows[0]['planner']} {h}", f"{rows[0]['planner']} {h} [bench v2]"]
+    assert [e["episodes"] for e in lines.values()] == [1, 1]

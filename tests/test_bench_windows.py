@@ -12,6 +12,7 @@ import pytest
 
 from tests.helpers import require_data_dir, write_people
 from twin.bench.windows import (
+    DENSE_TUNE_FILES,
     DENSE_TUNE_RECORDING,
     SPLITS,
     TUNE_FILES,
@@ -114,20 +115,29 @@ def test_the_tune_split_is_other_recordings_pinned():
 
 
 def test_the_dense_tune_split_is_the_tune_recordings_superposed_pinned():
-    # one recording of the six tune files on one clock: 27 people on stage at a takeover on average
-    # (tune 11, test 48), candidates from every ZARA file, none from the test recordings
+    # the four tune recordings on one clock (uni_examples and ZARA 03 whole, their train and val cuts
+    # joined): 27.5 people on stage at a takeover on average (tune 11, test 48); each person's sequence
+    # ends within their own file, so the candidates are exactly the tune split's 129
     data = require_data_dir()
     windows = split_windows(data, "tune-dense")
-    assert {w.file for w in windows} == {DENSE_TUNE_RECORDING} and recording_files(DENSE_TUNE_RECORDING) == TUNE_FILES
-    assert len(windows) == 95 and sum(len(w.candidates) for w in windows) == 135
-    # the file index of each candidate (ped id // 10000): ZARA 01, 02, 03 train, 03 val
-    assert Counter(c // 10_000 for w in windows for c in w.candidates) == {2: 39, 3: 41, 4: 45, 5: 10}
+    assert {w.file for w in windows} == {DENSE_TUNE_RECORDING}
+    assert recording_files(DENSE_TUNE_RECORDING) == DENSE_TUNE_FILES and not set(DENSE_TUNE_FILES) & set(
+        UNIV_TEST_FILES
+    )
+    assert len(windows) == 89 and sum(len(w.candidates) for w in windows) == 129
+    # the file of each candidate (ped id // 10000): ZARA 01, 02, 03; uni_examples gives none, as in tune
+    assert Counter(c // 10_000 for w in windows for c in w.candidates) == {1: 39, 2: 41, 3: 49}
+    tune = Counter(w.file for w in split_windows(data, "tune"))
+    assert (
+        sum(len(w.candidates) for w in split_windows(data, "tune")) == 129
+        and tune["zara1/test/crowds_zara01.txt"] == 28
+    )
     on_stage = []
     for w in windows:
         tracks = recording_tracks(data, w.file)
         on_stage.append(sum(t.frames[0] <= w.observed_end_frame <= t.frames[-1] for t in tracks.tracks))
-    assert 25 < sum(on_stage) / len(on_stage) < 30
-    assert digest(windows) == "ab1cdaf67096f6194502bcef6eec8f93d0e7dec91c3a6dc03fdbbdc923e7809d"
+    assert 27 < sum(on_stage) / len(on_stage) < 28
+    assert digest(windows) == "1509fcf84fe568d114625b7b41327214f103d7c14d28f6311c878a51d9e75165"
 
 
 def test_every_window_file_has_one_split():

@@ -597,3 +597,5 @@ def test_superposing_refuses_what_cannot_share_one_clock(tmp_path: Path) -> None
     big = read_tracks(write_tracks(tmp_path, "0 1 0 0\n0 10000 2 2\n10 1 1 0\n10 10000 2 3\n", "big.txt"))
     with pytest.raises(DatasetError, match=r"big.txt:2: ped_id 10000 is outside 0..9999"):
         superpose([a, big])
+    with pytest.raises(DatasetError, match=r"a.txt: given twice"):
+        superpose([a, coarse, a])

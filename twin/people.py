@@ -25,7 +25,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner.tracks import DatasetError, Track, TrackFormat, TrackSet, read_recording, read_tracks, superpose
+from planner.tracks import (
+    SUPERPOSE_ID_STRIDE,
+    DatasetError,
+    Track,
+    TrackFormat,
+    TrackSet,
+    read_recording,
+    read_tracks,
+    superpose,
+)
 from twin import names
 from twin import scenario as scenario_mod
 from twin.scenario import Scenario
@@ -41,6 +50,7 @@ __all__ = [
     "read_tracks",
     "read_recording",
     "superpose",
+    "SUPERPOSE_ID_STRIDE",
     "PeopleState",
     "PeopleReplay",
     "PeopleBodies",

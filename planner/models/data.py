@@ -15,7 +15,8 @@ track goes on (`goal_far`, the last position up to 12 more steps on), so the mod
 beyond its horizon (the robot's local goal is 3-10 m away).
 
 Every window also carries the tracked velocity at its last observed instant (`vel`, `nb_vel`): the
-motion over the last grid step, which at a sample is the segment arriving there. The twin plans every
+velocity of the recording's segment the person is on then (at a sample the one arriving there, zero at
+a first sample; `Sequence.vel`). The twin plans every
 0.1 s between the dataset's samples, where its observations carry the velocity of the segment the
 person is on (`twin.people.PeopleReplay.states`); windows read on a 0.1 s grid
 (`read_sequence(..., grid_s=0.1)`) hold histories ending at every phase of the 0.4 s step, with that
@@ -56,6 +57,11 @@ class Sequence:
     valid: np.ndarray  # (F, P) bool
     ped_ids: np.ndarray  # (P,) the file's ped ids
     grid_s: float = STEP_S
+    # (F, P, 2) m/s, the tracked velocity at each grid instant: the velocity of the recording's segment
+    # the person is on (at a sample the one arriving there; zero at a first sample), as the twin's
+    # observations carry it. None: the difference over one grid step, which is that velocity when
+    # every sample lies on the grid.
+    vel: np.ndarray | None = None
 
     @property
     def substeps(self) -> int:
@@ -98,18 +104,26 @@ def read_sequence(path: Path, step_s: float | None = None, grid_s: float = STEP_
             continue
         x = np.interp(grid, k, track.xy[:, 0])
         y = np.interp(grid, k, track.xy[:, 1])
+        # the segment each grid instant is on: the first sample at or after it ends it (within the
+        # rounding above), so at a sample it is the segment arriving there
+        end = np.searchsorted(k, grid - 1e-6, side="left")
+        start = np.maximum(end - 1, 0)
+        span_s = np.maximum(k[end] - k[start], 1e-12)[:, None] * grid_s
+        seg_vel = np.where((end > 0)[:, None], (track.xy[end] - track.xy[start]) / span_s, 0.0)
         ids.append(track.ped_id)
-        grids.append((grid.astype(np.int64), np.stack([x, y], axis=-1)))
+        grids.append((grid.astype(np.int64), np.stack([x, y], axis=-1), seg_vel))
     if not grids:
         raise ValueError(f"{path}: no track has a sample on the {grid_s} s grid")
     k0 = min(g[0][0] for g in grids)
     frames = max(g[0][-1] for g in grids) - k0 + 1
     xy = np.zeros((frames, len(ids), 2))
+    vel = np.zeros((frames, len(ids), 2))
     valid = np.zeros((frames, len(ids)), dtype=bool)
-    for p, (grid, pts) in enumerate(grids):
+    for p, (grid, pts, seg_vel) in enumerate(grids):
         xy[grid - k0, p] = pts
+        vel[grid - k0, p] = seg_vel
         valid[grid - k0, p] = True
-    return Sequence(path.stem, xy, valid, np.asarray(ids, dtype=np.int64), grid_s)
+    return Sequence(path.stem, xy, valid, np.asarray(ids, dtype=np.int64), grid_s, vel)
 
 
 @dataclass(frozen=True)
@@ -176,7 +190,7 @@ class Windows:
     nb_fut: np.ndarray  # (N, M, T, 2)
     nb_fut_valid: np.ndarray  # (N, M, T) bool
     vel: np.ndarray  # (N, 2) m/s, the agent's tracked velocity at its last observed instant (module docstring)
-    nb_vel: np.ndarray  # (N, M, 2) m/s, the neighbours', zero where not tracked over the last grid step
+    nb_vel: np.ndarray  # (N, M, 2) m/s, the neighbours' (zero in empty slots)
     origin: np.ndarray  # (N, 2) world position of the agent at its last observed step
     yaw: np.ndarray  # (N,) its heading there (rad)
     sequence: np.ndarray  # (N,) index into the list of sequences the windows came from
@@ -214,9 +228,16 @@ def windows_from_sequence(
     # pad the start with untracked steps, so people seen from the first frame on get short,
     # zero-padded histories like everyone else
     pad = (OBS_STEPS - 1) * n
+    if seq.vel is None:
+        moved = seq.valid[1:] & seq.valid[:-1]
+        diff = np.where(moved[..., None], (seq.xy[1:] - seq.xy[:-1]) / seq.grid_s, 0.0)
+        seq_vel = np.concatenate([np.zeros((1, *seq.xy.shape[1:])), diff])
+    else:
+        seq_vel = seq.vel
     xy = np.concatenate([np.zeros((pad, *seq.xy.shape[1:])), seq.xy])
+    vel = np.concatenate([np.zeros((pad, *seq.xy.shape[1:])), seq_vel])
     valid = np.concatenate([np.zeros((pad, seq.valid.shape[1]), dtype=bool), seq.valid])
-    seq = Sequence(seq.name, xy, valid, seq.ped_ids, seq.grid_s)
+    seq = Sequence(seq.name, xy, valid, seq.ped_ids, seq.grid_s, vel)
     F, P = seq.valid.shape
     out = []
     for f in range(pad, F - PRED_STEPS * n, frame_stride):
@@ -224,9 +245,7 @@ def windows_from_sequence(
         fut = slice(f + n, f + PRED_STEPS * n + 1, n)
         ok = seq.valid[obs][OBS_STEPS - min_observed :].all(0) & seq.valid[fut].all(0)
         now_valid = seq.valid[f]
-        # tracked velocity: the motion over the last grid step (the segment arriving at a sample)
-        moved = now_valid & seq.valid[f - 1]
-        vel_world = np.where(moved[:, None], (seq.xy[f] - seq.xy[f - 1]) / seq.grid_s, 0.0)
+        vel_world = np.where(now_valid[:, None], seq.vel[f], 0.0)  # the tracked velocity (Sequence.vel)
         for p in np.flatnonzero(ok):
             origin = seq.xy[f, p]
             yaw = heading_at(seq.xy[obs, p], seq.valid[obs, p])

@@ -13,13 +13,17 @@ from planner.models import data
 from tests.helpers import require_data_dir, write_people
 
 
-def _walkers(tmp_path):
+def _rows_of_walkers():
     # ped 1 walks +y at 0.5 m/step from (0, 0), steps 0..24 (frames 0..240);
     # ped 2 walks beside it, 1 m to its right (x = 1), same steps; ped 3 stands 10 m away (too far)
     rows = []
     for k in range(25):
         rows += [(10 * k, 1, 0.0, 0.5 * k), (10 * k, 2, 1.0, 0.5 * k), (10 * k, 3, -10.0, 0.5 * k)]
-    return write_people(tmp_path, rows, "walkers.txt")
+    return rows
+
+
+def _walkers(tmp_path):
+    return write_people(tmp_path, _rows_of_walkers(), "walkers.txt")
 
 
 def test_read_on_grid_is_unchanged(tmp_path):
@@ -173,15 +177,32 @@ def test_phase_grid_windows_are_a_model_step_apart_at_every_phase(tmp_path):
     np.testing.assert_allclose(w.vel[j], [1.0, 0.0], atol=1e-9)
 
 
-def test_velocity_of_the_coarse_grid_is_the_last_step_and_zero_when_first_seen(tmp_path):
-    seq = data.read_sequence(_walkers(tmp_path))
-    w = data.make_windows([seq])
-    # everyone walks +y at 0.5 m per 0.4 s: 1.25 m/s along the agent's x
-    later = w.frame >= 1
-    np.testing.assert_allclose(w.vel[later], np.tile([1.25, 0.0], (int(later.sum()), 1)), atol=1e-9)
-    first = int(np.flatnonzero((w.person == 0) & (w.frame == 1))[0])
-    np.testing.assert_allclose(w.nb_vel[first, 0], [1.25, 0.0], atol=1e-9)  # ped 2 beside, tracked since 0
-    assert not w.nb_vel[first, 1:].any()  # empty slots
+def test_velocity_is_the_segments_and_zero_when_first_seen(tmp_path):
+    # the walkers, and ped 4, who appears at frame 100 (step 10) 1 m to ped 1's left and walks +y too
+    rows = [r for r in _rows_of_walkers()] + [(10 * k, 4, -1.0, 0.5 * k) for k in range(10, 25)]
+    for grid_s in (data.STEP_S, data.PHASE_GRID_S):
+        seq = data.read_sequence(write_people(tmp_path, sorted(rows), "walkers4.txt"), grid_s=grid_s)
+        w = data.make_windows([seq])
+        n = seq.substeps
+        # everyone walks +y at 0.5 m per 0.4 s: 1.25 m/s along the agent's x, at every instant
+        np.testing.assert_allclose(w.vel, np.tile([1.25, 0.0], (len(w), 1)), atol=1e-9)
+        # ped 1's window ending at step 10: ped 4 (1 m, nearest with ped 2) is at its first sample there
+        i = int(np.flatnonzero((w.person == 0) & (w.frame == 10 * n))[0])
+        slots = {round(float(v), 6) for v in w.nb_hist[i, :2, -1, 1]}  # agent frame: left is +y
+        assert slots == {1.0, -1.0}
+        m4 = int(np.flatnonzero(w.nb_hist[i, :, -1, 1] > 0.5)[0])
+        assert not w.nb_vel[i, m4].any() and not w.nb_hist_valid[i, m4, :-1].any()
+        np.testing.assert_allclose(w.nb_vel[i, 1 - m4], [1.25, 0.0], atol=1e-9)  # ped 2, tracked since 0
+        assert not w.nb_vel[i, 2:].any()  # empty slots
+
+
+def test_velocity_between_coarse_samples_is_the_current_segments(tmp_path):
+    # biwi_eth steps last 2/3 s: samples at 0, 2/3, 4/3 s at x = 0, 1, 3 (1.5 then 3 m/s). On the 0.1 s grid
+    # the instant 0.7 s lies on the second segment: 3 m/s, not a blend of the two over 0.6..0.7 s
+    path = write_people(tmp_path, [(0, 7, 0.0, 0.0), (10, 7, 1.0, 0.0), (20, 7, 3.0, 0.0)], "biwi_eth_v.txt")
+    seq = data.read_sequence(path, grid_s=data.PHASE_GRID_S)
+    np.testing.assert_allclose(seq.vel[[0, 6, 7, 13], 0, 0], [0.0, 1.5, 3.0, 3.0], atol=1e-9)
+    np.testing.assert_allclose(seq.xy[7, 0, 0], 1.0 + 3.0 * (0.7 - 2 / 3), atol=1e-9)
 
 
 def test_grid_must_divide_the_model_step(tmp_path):

@@ -251,10 +251,6 @@ def _scan(path: Path) -> tuple[list[dict[str, Any]], int]:
                 f"{path}: line {len(rows) + 1} is not a JSON row; the file is not a bench results file, or was edited"
             ) from None
         good += len(line)
-    versions = {r.get("bench_version") for r in rows}
-    if len(versions) > 1:
-        mixed = sorted(versions, key=str)
-        raise ValueError(f"{path}: rows of bench versions {mixed} in one file, which are never pooled")
     return rows, good
 
 
@@ -311,9 +307,12 @@ def _torch_one_thread() -> None:
     torch = sys.modules.get("torch")
     if torch is None or _torch_configured:
         return
-    torch.set_num_threads(1)
-    torch.set_num_interop_threads(1)
     _torch_configured = True
+    torch.set_num_threads(1)
+    try:
+        torch.set_num_interop_threads(1)
+    except RuntimeError:  # inter-op work already started (no built-in planner does so while it is built)
+        pass
 
 
 # One thread per worker for the native libraries too: DWA's numpy (OpenBLAS) otherwise spreads over

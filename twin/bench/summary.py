@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from twin.bench.metrics import max_fb
+from twin.bench.runner import BENCH_VERSION
 from twin.bench.stats import wilson
 from twin.bench.windows import split_of
 
@@ -35,10 +36,30 @@ def split_of_row(row: dict[str, Any]) -> str:
     return row.get("split") or split_of(row["file"])
 
 
-def group_of(row: dict[str, Any]) -> tuple[str, bool, str, str]:
-    """What one line of a table is over: the split, whether people were tangible, the planner and its
-    parameters' hash. Rows of one results file that differ in any of these are never pooled."""
-    return (split_of_row(row), bool(row.get("tangible", False)), row["planner"], row["params_sha256"])
+Group = tuple[str, bool, str, str, "int | None"]
+
+
+def group_of(row: dict[str, Any]) -> Group:
+    """What one line of a table is over: the split, whether people were tangible, the planner, its
+    parameters' hash and the bench version. Rows of one results file that differ in any of these are
+    never pooled (`twin bench` writes one version to a file, but files of older twins may mix them)."""
+    return (
+        split_of_row(row),
+        bool(row.get("tangible", False)),
+        row["planner"],
+        row["params_sha256"],
+        row.get("bench_version"),
+    )
+
+
+def sort_key(group: Group) -> tuple:
+    """Groups in table order (a row written before rows carried a version sorts as version 0)."""
+    return (*group[:4], group[4] or 0)
+
+
+def _old_version(version: int | None) -> str:
+    """' [bench vN]' for rows of another protocol than this twin's, else ''."""
+    return "" if version == BENCH_VERSION else f" [bench v{version}]"
 
 
 def short_label(row_or_entry: dict[str, Any]) -> str:
@@ -51,6 +72,7 @@ def short_label(row_or_entry: dict[str, Any]) -> str:
         + (f" {row_or_entry['params_sha256'][:8]}" if params else "")
         + (" tangible" if row_or_entry.get("tangible") else "")
         + ("" if split == "test" else f" ({split})")
+        + _old_version(row_or_entry.get("bench_version"))
     )
 
 
@@ -65,6 +87,7 @@ def label(entry: dict[str, Any], code: bool = False) -> str:
         + params
         + (", tangible people" if entry.get("tangible") else "")
         + ("" if entry["split"] == "test" else f" ({entry['split']} windows)")
+        + _old_version(entry.get("bench_version"))
     )
 
 
@@ -72,12 +95,13 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
     """Per split and planner (name and parameters' hash): counts, each rate as {k, n, rate, ci95}, maxFB, times.
 
     Keys are "<planner> <hash[:8]>" on the test split, "<planner> <hash[:8]> (tune)" on the tuning one, with
-    " tangible" after the hash for tangible people (`group_of`)."""
-    groups: dict[tuple[str, bool, str, str], list[dict[str, Any]]] = defaultdict(list)
+    " tangible" after the hash for tangible people and " [bench vN]" at the end for rows of another bench
+    version than this twin's (`group_of`)."""
+    groups: dict[Group, list[dict[str, Any]]] = defaultdict(list)
     for row in rows:
         groups[group_of(row)].append(row)
     out = {}
-    for (split, tangible, name, params), group in sorted(groups.items()):
+    for (split, tangible, name, params, version), group in sorted(groups.items(), key=lambda kv: sort_key(kv[0])):
         ran = [r for r in group if r["status"] == "ok"]
         entry: dict[str, Any] = {
             "split": split,
@@ -85,6 +109,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             "planner": name,
             "params_sha256": params,
             "params": group[0].get("params", {}),
+            "bench_version": version,
             "episodes": len(group),
             "ran": len(ran),
             "cannot_start": sum(r["status"] == "cannot_start" for r in group),
@@ -101,7 +126,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
         entry["plan_ms_median"] = float(np.median(plan)) if plan else None
         entry.update(_forecast_means(ran))
         key = f"{name} {params[:8]}" + (" tangible" if tangible else "")
-        out[key + ("" if split == "test" else f" ({split})")] = entry
+        out[key + ("" if split == "test" else f" ({split})") + _old_version(version)] = entry
     return out
 
 

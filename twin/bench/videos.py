@@ -12,13 +12,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from twin.bench.summary import group_of, split_of_row
+from twin.bench.summary import Group, group_of, sort_key, split_of_row
 
 
 def worst(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
     """The k worst started episodes of each table line (`summary.group_of`: split, tangible or not,
     planner and parameters), worst first, in name order."""
-    groups: dict[tuple[str, bool, str, str], list[dict[str, Any]]] = {}
+    groups: dict[Group, list[dict[str, Any]]] = {}
     for r in rows:
         if r.get("status") == "ok":
             groups.setdefault(group_of(r), []).append(r)
@@ -27,7 +27,7 @@ def worst(rows: list[dict[str, Any]], k: int) -> list[dict[str, Any]]:
         closest = r.get("min_dist_instants_m")
         return (bool(r["success"]), not r["coll21_instants"], closest if closest is not None else float("inf"))
 
-    return [r for key in sorted(groups) for r in sorted(groups[key], key=badness)[:k]]
+    return [r for key in sorted(groups, key=sort_key) for r in sorted(groups[key], key=badness)[:k]]
 
 
 def name_of(row: dict[str, Any]) -> str:

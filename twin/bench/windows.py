@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from twin.people import TrackSet, read_recording
+from twin.people import SUPERPOSE_ID_STRIDE, TrackSet, read_recording
 
 # Bump when a rule below changes, so results made under other rules are never mixed with these.
 WINDOWS_VERSION = 1
@@ -47,8 +47,16 @@ TUNE_FILES = (
 )
 # Not the test either: the same recordings replayed together (`recording_files`), for a crowd nearer the
 # test's density. ZARA 01-03 were filmed by one camera and uni_examples at the UNIV site, and the UCY
-# files share one frame (SOURCE.md), so the people walk one floor; they do not see each other.
-DENSE_TUNE_RECORDING = "+".join(TUNE_FILES)
+# files share one frame (SOURCE.md), so the people walk one floor; they do not see each other. The
+# train and val files of uni_examples and ZARA 03 are one recording cut in time, so their whole files
+# (`raw/all_data`, the two cuts' rows exactly) are used: four recordings whose frame ids count from 0 or 10.
+DENSE_TUNE_FILES = (
+    "raw/all_data/uni_examples.txt",
+    "zara1/test/crowds_zara01.txt",
+    "zara2/test/crowds_zara02.txt",
+    "raw/all_data/crowds_zara03.txt",
+)
+DENSE_TUNE_RECORDING = "+".join(DENSE_TUNE_FILES)
 RECORDING_SEP = "+"
 STEP_S = 0.4  # one dataset step (the files' 10 frame ids) in seconds
 TAKEOVER_STEP = 7  # last observed step: steps 0..7 (8 positions, 3.2 s) are observed
@@ -93,8 +101,8 @@ class Window:
 
 
 def file_windows(data_dir: Path, file: str, min_candidates: int = MIN_CANDIDATES) -> tuple[Window, ...]:
-    """The windows of one `frame ped x y` file (`file` relative to `data_dir`), in start order, each with
-    at least `min_candidates` candidates.
+    """The windows of one recording (`file` relative to `data_dir`: a `frame ped x y` file, or files
+    joined by '+', `recording_files`), in start order, each with at least `min_candidates` candidates.
 
     Raises `twin.people.DatasetError` (file and line) for a file that cannot be read.
     """
@@ -109,6 +117,11 @@ def file_windows(data_dir: Path, file: str, min_candidates: int = MIN_CANDIDATES
         present[k, p] = True
         xy[k, p] = track.xy
     ped_ids = tracks.ped_ids
+    # The authors' last start, per person: the sequence ends no later than the last step of the person's own
+    # file (in a superposed recording the files end at different times; `superpose` numbers them apart).
+    source = ped_ids // SUPERPOSE_ID_STRIDE if tracks.sources else np.zeros(len(ped_ids), dtype=np.int64)
+    source_last = {int(k): max(t.frames[-1] for t, s in zip(tracks.tracks, source) if s == k) for k in set(source)}
+    last_start_of = np.array([(source_last[int(k)] - tracks.first_frame) // step for k in source]) - SEQUENCE_STEPS + 2
 
     span = GOAL_STEP + 1  # steps 0..56 must all be present
     # cum[s + span] - cum[s]: how many of the steps s..s+span-1 each person is present at
@@ -119,7 +132,7 @@ def file_windows(data_dir: Path, file: str, min_candidates: int = MIN_CANDIDATES
     for s in range(0, last_start + 1):
         throughout = cum[s + span] - cum[s] == span
         apart = np.hypot(*(xy[s + TAKEOVER_STEP] - xy[s + GOAL_STEP]).T) >= MIN_START_GOAL_M
-        chosen = ped_ids[throughout & apart]
+        chosen = ped_ids[throughout & apart & (s <= last_start_of)]
         if chosen.size < min_candidates:
             continue
         frame = tracks.first_frame + s * step
