@@ -1,5 +1,5 @@
-"""Where the built-in planners live, and the paper's learned planners as presets (`settings.PRESETS`):
-an existing planner class with some parameters preset.
+"""Where the built-in planners live, and the paper's learned planners (and the twin's tuned ones) as
+presets (`settings.PRESETS`): an existing planner class with some parameters preset.
 
 `planner.registry` asks this module for a name (`load`): only the module that registers it is
 imported (and for a preset, its base planner's module), so a run of `dwa` never imports torch;
@@ -15,6 +15,8 @@ listing every name (`load_all`) imports them all.
 | dwa-nar | dwa-pred | nar | (DWA's own scoring) |
 | gcbc-nar | gcbc | nar | (no search) |
 | gcbc-niar | gcbc | niar | (no search) |
+| mppi-tuned | mppi | constant velocity | (the twin's: 20 people planned with, not the paper's 5) |
+| mppi-niar-tuned | mppi | niar reading the tracked velocity (weights/niar_v.pt) | imitation off; 10 people |
 
 A scenario's own parameters override the preset's; mappings (`critics`, `predictor_params`, ...)
 are merged key by key (`settings.merge`), so `critics: {social: {weight: 2}}` keeps the preset's

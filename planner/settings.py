@@ -725,6 +725,10 @@ _GOAL = {"weight": 3.0}
 _NAR_CRITICS = {"imitation": _ON, "social": _SOCIAL, "goal": _GOAL}
 
 # name -> (the planner it presets, its preset parameters)
+# the shipped NIAR that reads the tracked velocity (planner/weights/README.md), by absolute path so that a
+# preset naming it works from any directory
+VELOCITY_NIAR_WEIGHTS = str(Path(__file__).resolve().parent / "weights" / "niar_v.pt")
+
 PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
     "mppi-nar": ("mppi", {"predictor": "nar", "critics": _NAR_CRITICS}),
     "mppi-niar": ("mppi", {"predictor": "niar", "critics": {"imitation": _ON}}),
@@ -741,6 +745,19 @@ PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
     "dwa-nar": ("dwa-pred", {"predictor": "nar"}),
     "gcbc-nar": ("gcbc", {"predictor": "nar"}),
     "gcbc-niar": ("gcbc", {"predictor": "niar"}),
+    # the twin's own, chosen on the dense tuning windows and run once on the test (benchmarks/tuning/
+    # README.md, c8, c9, t4): more people planned with than the paper's 5 nearest, and for NIAR the
+    # model that reads the tracked velocity, without phi3
+    "mppi-tuned": ("mppi", {"max_people": 20}),
+    "mppi-niar-tuned": (
+        "mppi",
+        {
+            "predictor": "niar",
+            "max_people": 10,
+            "predictor_params": {"weights": VELOCITY_NIAR_WEIGHTS},
+            "critics": {"imitation": {"enabled": False}},
+        },
+    ),
 }
 
 

@@ -13,6 +13,8 @@ benchmarks/learned_planners.py).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from planner.builtin import PRESETS
@@ -73,12 +75,28 @@ def test_mppi_nar_reaches_the_goal_in_univ():
     _reaches_goal_in_univ("mppi-nar")
 
 
-@pytest.mark.parametrize("planner", ["mppi-nar-nsi", "mppi-nar-st", "cem-hybrid-st"])
-def test_the_ablation_presets_reach_the_goal_in_the_default_scenario(planner):
-    # the paper's Table 1 (b) ablations, as shipped, in the default scenario with its people
+@pytest.mark.parametrize("planner", ["mppi-nar-nsi", "mppi-nar-st", "cem-hybrid-st", "mppi-tuned", "mppi-niar-tuned"])
+def test_the_ablation_and_tuned_presets_reach_the_goal_in_the_default_scenario(planner):
+    # the paper's Table 1 (b) ablations and the twin's tuned presets, as shipped, in the default scenario
+    # with its people
     require_learned_weights()
     sc, p = _load("default.yaml")
     sc = sc.model_copy(update={"planner": scenario.PlannerSpec(name=planner)})
     m = Episode.build(sc, p, None).run().metrics
     assert m["termination"] == "goal", m
     assert m["final_goal_distance_m"] <= sc.goal.tolerance_m and not m["obstacle_contact"]
+
+
+def test_the_tuned_niar_preset_runs_the_velocity_niar_from_any_directory(tmp_path, monkeypatch):
+    # the preset names the shipped file by absolute path: a run from elsewhere loads the same weights
+    from planner import registry, settings
+
+    require_learned_weights()
+    monkeypatch.chdir(tmp_path)
+    base, params = settings.PRESETS["mppi-niar-tuned"]
+    assert base == "mppi" and Path(params["predictor_params"]["weights"]).is_file()
+    sc, p = _load("default.yaml")
+    sc = sc.model_copy(update={"planner": scenario.PlannerSpec(name="mppi-niar-tuned")})
+    ep = Episode.build(sc, p, None)
+    niar = ep.planner.core.predictor.niar  # the velocity model: its encoder reads 7 channels
+    assert niar.config.velocity_input and registry.names().count("mppi-niar-tuned") == 1

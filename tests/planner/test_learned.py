@@ -348,15 +348,24 @@ def test_presets_merge_the_scenarios_parameters_over_theirs():
     assert preset["critics"]["social"] == {"enabled": True}  # not modified
 
 
+LEARNED_PRESETS = sorted(n for n, (_, p) in PRESETS.items() if "predictor" in p)  # all but mppi-tuned
+
+
 def _preset_params(name: str, weights: dict[str, str]) -> dict[str, Any]:
-    predictor = PRESETS[name][1]["predictor"]
-    params: dict[str, Any] = {"predictor_params": predictor_params(predictor, weights)}
+    preset = PRESETS[name][1]
+    params: dict[str, Any] = {"predictor_params": predictor_params(preset["predictor"], weights)}
+    if preset.get("predictor_params", {}).get("weights", "").endswith("niar_v.pt"):  # the velocity NIAR's kind
+        params["predictor_params"]["weights"] = weights["niar_v"]
     if name.startswith(("mppi", "cem")):
         params["samples"] = 48
     return params
 
 
-@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_the_presets_without_a_learned_predictor_are_the_tuned_mppi():
+    assert sorted(set(PRESETS) - set(LEARNED_PRESETS)) == ["mppi-tuned"]
+
+
+@pytest.mark.parametrize("name", LEARNED_PRESETS)
 def test_every_learned_planner_commands_within_the_limits(name, weights):
     run = drive(
         name,
@@ -380,8 +389,10 @@ def test_every_learned_planner_commands_within_the_limits(name, weights):
     assert planner.name == name
     if name.startswith(("mppi", "cem")):
         terms = set(info.cost_terms)
-        social = PRESETS[name][1]["critics"].get("social", {}).get("enabled", False)  # the NAR presets, but -nsi
-        assert "imitation" in terms and ("social" in terms) == social
+        critics = PRESETS[name][1]["critics"]
+        social = critics.get("social", {}).get("enabled", False)  # the NAR presets, but -nsi
+        imitation = critics.get("imitation", {}).get("enabled", True)  # all but mppi-niar-tuned
+        assert ("imitation" in terms) == imitation and ("social" in terms) == social
 
 
 @pytest.mark.parametrize("name", ["mppi-nar", "mppi-niar", "cem-hybrid", "gcbc-nar"])
