@@ -59,8 +59,9 @@ class Sequence:
     grid_s: float = STEP_S
     # (F, P, 2) m/s, the tracked velocity at each grid instant: the velocity of the recording's segment
     # the person is on (at a sample the one arriving there; zero at a first sample), as the twin's
-    # observations carry it. None: the difference over one grid step, which is that velocity when
-    # every sample lies on the grid.
+    # observations carry it. Across a gap inside a track (the benchmark files have none) positions and
+    # velocity span the gap, where the twin shows nobody. None: the difference over one grid step,
+    # which is that velocity when every sample lies on the grid.
     vel: np.ndarray | None = None
 
     @property
