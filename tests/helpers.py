@@ -33,10 +33,10 @@ LEARNED_WEIGHTS = (REPO / "planner" / "weights" / "nar.pt", REPO / "planner" / "
 
 
 def uses_learned_models(planner_name: str) -> bool:
-    """True for the planners that load planner/weights (the learned presets and gcbc)."""
+    """True for the planners that load planner/weights (the presets with a learned predictor, and gcbc)."""
     from planner.settings import PRESETS
 
-    return planner_name in PRESETS or planner_name == "gcbc"
+    return "predictor" in PRESETS.get(planner_name, ("", {}))[1] or planner_name == "gcbc"
 
 
 def require_learned_weights() -> None:
