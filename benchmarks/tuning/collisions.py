@@ -38,11 +38,6 @@ STEP_S = windows.STEP_S
 CONTROL_S = 0.1
 
 
-def _windows(data: Path, rows: list[dict]) -> dict[tuple[str, int], windows.Window]:
-    splits = {r["split"] for r in rows}
-    return {(w.file, w.start_frame): w for s in sorted(splits) for w in windows.split_windows(data, s)}
-
-
 def human_collides(data: Path, window: windows.Window, ped_id: int) -> bool:
     """Whether the replaced person's recorded path is within 0.2 m of anyone at an instant after the
     takeover, up to the goal step (the authors' rule, applied to the recording)."""
@@ -61,18 +56,10 @@ def human_collides(data: Path, window: windows.Window, ped_id: int) -> bool:
     return False
 
 
-def anatomy(data: Path, window: windows.Window, row: dict) -> dict | None:
+def anatomy(data: Path, by_key: dict[tuple[str, int], windows.Window], row: dict) -> dict | None:
     """The first paper-rule collision of the row's episode, re-run; None if the re-run has none."""
-    be = episodes.build(
-        window,
-        row["ped_id"],
-        row["planner"],
-        row["params"],
-        tangible=row["tangible"],
-        seed=row["seed"],
-        data_dir=data,
-        timeout_s=row["timeout_s"],
-    )
+    window = by_key[(row["file"], row["start_frame"])]
+    be = episodes.from_row(row, data, by_key)
     rec = Recorder()
     yaw: list[float] = []
     be.episode.run(step_observers=(rec, lambda view: yaw.append(float(view.observation.pose_world[2]))))
@@ -113,11 +100,11 @@ def main() -> None:
     if data is None:
         sys.exit("collisions.py needs TWIN_DATA (the ETH/UCY directory)")
     rows = [r for r in runner.read_rows(args.results) if r["status"] == "ok"]
-    by_key = _windows(data, rows)
+    by_key = windows.by_key(data, {r["split"] for r in rows})
     found, missed = [], 0
     for row in rows:
         if row["coll21_instants"]:
-            a = anatomy(data, by_key[(row["file"], row["start_frame"])], row)
+            a = anatomy(data, by_key, row)
             if a is None:
                 missed += 1
             else:

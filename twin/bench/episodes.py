@@ -199,3 +199,19 @@ def build(
     past = RobotPast(take.observed_xy[:-1], STEP_S)  # the person's observed steps before the takeover
     where = data_dir / recording_files(window.file)[0]  # what errors name as the scenario's place
     return BenchEpisode(window, take, sc, Episode.build(sc, where, data_dir, tracks, world_factory, past))
+
+
+def from_row(row: dict[str, Any], data_dir: Path, windows_by_key: dict[tuple[str, int], Window]) -> BenchEpisode:
+    """The episode a bench row was made from, built again: a row holds everything that made it (window,
+    replaced person, planner and parameters, tangible, seed, timeout) and episodes are deterministic.
+    `windows_by_key`: `windows.by_key` of the rows' splits."""
+    return build(
+        windows_by_key[(row["file"], row["start_frame"])],
+        row["ped_id"],
+        row["planner"],
+        row["params"],
+        tangible=row["tangible"],
+        seed=row["seed"],
+        data_dir=data_dir,
+        timeout_s=row["timeout_s"],
+    )

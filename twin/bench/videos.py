@@ -51,21 +51,10 @@ def render(
     from twin import render as render_mod
     from twin.bench import episodes, windows
 
-    splits = {split_of_row(row) for row in rows}
-    by_key = {(w.file, w.start_frame): w for s in sorted(splits) for w in windows.split_windows(data_dir, s)}
+    by_key = windows.by_key(data_dir, {split_of_row(row) for row in rows})
     videos = []
     for row in rows:
-        window = by_key[(row["file"], row["start_frame"])]
-        be = episodes.build(
-            window,
-            row["ped_id"],
-            row["planner"],
-            row["params"],
-            tangible=row["tangible"],
-            seed=row["seed"],
-            data_dir=data_dir,
-            timeout_s=row["timeout_s"],
-        )
+        be = episodes.from_row(row, data_dir, by_key)
         log_path, video = out / f"{name_of(row)}.mcap", out / f"{name_of(row)}.mp4"
         rec = recording.Recorder(log_path, be.episode)
         result = be.episode.run(step_observers=(rec,))

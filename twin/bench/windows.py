@@ -173,6 +173,11 @@ def split_windows(data_dir: Path, split: str) -> tuple[Window, ...]:
     return tuple(w for file in rules.files for w in file_windows(data_dir, file, rules.min_candidates))
 
 
+def by_key(data_dir: Path, splits: set[str]) -> dict[tuple[str, int], Window]:
+    """The windows of those splits by (file, start_frame), as rows name them."""
+    return {(w.file, w.start_frame): w for s in sorted(splits) for w in split_windows(data_dir, s)}
+
+
 def split_of(file: str) -> str:
     """The split a window's file belongs to; ValueError for a file in none."""
     for name, rules in SPLITS.items():
