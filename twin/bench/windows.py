@@ -18,7 +18,9 @@ that are not the test: the univ training/validation recording (uni_examples) and
 planners may be tuned. Those scenes are sparser (about 11 people on stage at a takeover against
 UNIV's 53), so a tune window needs 1 candidate, not 2: with 2, ZARA keeps 26 windows, with 1, 96.
 uni_examples keeps none either way (nobody there stays 22.8 s and walks 8 m); it is listed so that
-the count says so.
+the count says so. "tune-dense" is the same recordings replayed together as one (`DENSE_TUNE_FILES`,
+`recording_files`), a crowd of about 27 at a takeover, nearer the test's 48; each person's sequence
+still ends within their own file.
 """
 
 from __future__ import annotations
@@ -56,8 +58,8 @@ DENSE_TUNE_FILES = (
     "zara2/test/crowds_zara02.txt",
     "raw/all_data/crowds_zara03.txt",
 )
-DENSE_TUNE_RECORDING = "+".join(DENSE_TUNE_FILES)
-RECORDING_SEP = "+"
+RECORDING_SEP = "+"  # joins the files of a superposed recording in a window's `file`
+DENSE_TUNE_RECORDING = RECORDING_SEP.join(DENSE_TUNE_FILES)
 STEP_S = 0.4  # one dataset step (the files' 10 frame ids) in seconds
 TAKEOVER_STEP = 7  # last observed step: steps 0..7 (8 positions, 3.2 s) are observed
 GOAL_STEP = 56  # the person's position here is the robot's goal (7 observed + 50 - 1)
