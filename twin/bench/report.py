@@ -226,6 +226,11 @@ def _pyplot():
     return plt
 
 
+def _panel_width(lines: int) -> float:
+    # inches per panel: room for each line's slanted label once there are more than a handful
+    return max(4.0, 0.42 * lines)
+
+
 def _rates_png(table: dict[str, dict[str, Any]], compare: bool) -> bytes:
     plt = _pyplot()
     keys = [
@@ -233,7 +238,7 @@ def _rates_png(table: dict[str, dict[str, Any]], compare: bool) -> bytes:
         ("coll21_instants", "coll21", "coll<0.21"),
         ("coll31_instants", "coll31", "coll<0.31"),
     ]
-    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 3.5), sharey=True)
+    fig, axes = plt.subplots(1, len(keys), figsize=(_panel_width(len(table)) * len(keys), 4.5), sharey=True)
     names = [summary.short_label(e) for e in table.values()]
     for ax, (key, col, label) in zip(axes, keys):
         for i, e in enumerate(table.values()):
@@ -254,7 +259,7 @@ def _rates_png(table: dict[str, dict[str, Any]], compare: bool) -> bytes:
             if ref is not None:
                 ax.plot([i], [ref[col]], "x", color="tab:red", markersize=9, label="paper" if i == 0 else None)
         ax.set_title(label)
-        ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+        ax.set_xticks(range(len(names)), names, rotation=60, ha="right", fontsize=8)
         ax.set_ylim(0, 100)
         ax.grid(axis="y", alpha=0.3)
     axes[0].set_ylabel("% of episodes")
@@ -275,7 +280,7 @@ def _boxes(ax, data: dict[str, list[float]], title: str, unit: str) -> None:
     names = sorted(data)
     if names:
         ax.boxplot([data[n] for n in names], showfliers=True)
-        ax.set_xticks(range(1, len(names) + 1), names, rotation=30, ha="right")
+        ax.set_xticks(range(1, len(names) + 1), names, rotation=60, ha="right", fontsize=8)
     ax.set_title(title)
     ax.set_ylabel(unit)
     ax.grid(axis="y", alpha=0.3)
@@ -283,7 +288,8 @@ def _boxes(ax, data: dict[str, list[float]], title: str, unit: str) -> None:
 
 def _distributions_png(rows: list[dict[str, Any]]) -> bytes:
     plt = _pyplot()
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    lines = len(_by_planner(rows, "min_dist_instants_m"))
+    fig, axes = plt.subplots(1, 3, figsize=(max(13.0, 3 * _panel_width(lines)), 4.8))
     _boxes(axes[0], _by_planner(rows, "time_to_goal_05_s", only_success=True), "time to goal (successes)", "s")
     _boxes(axes[1], _by_planner(rows, "min_dist_instants_m"), "closest approach at the 0.4 s instants", "m")
     axes[1].axhline(0.2, color="tab:red", lw=1, ls="--")
@@ -294,6 +300,6 @@ def _distributions_png(rows: list[dict[str, Any]]) -> bytes:
 
 def _plan_times_png(rows: list[dict[str, Any]]) -> bytes:
     plt = _pyplot()
-    fig, ax = plt.subplots(1, 1, figsize=(5, 3.8))
+    fig, ax = plt.subplots(1, 1, figsize=(max(5.0, _panel_width(len(_by_planner(rows, "plan_ms_p50")))), 4.8))
     _boxes(ax, _by_planner(rows, "plan_ms_p50"), "plan time per step (episode medians)", "ms (wall clock)")
     return _png(fig)
