@@ -24,7 +24,6 @@ observed.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -64,12 +63,6 @@ class Takeover:
     @property
     def start_xy(self) -> np.ndarray:
         return self.observed_xy[-1]
-
-
-@functools.lru_cache(maxsize=8)
-def _tracks(data_dir: Path, file: str) -> TrackSet:
-    # one read per recording and process: every window of a recording replays the same tracks
-    return recording_tracks(data_dir, file)
 
 
 def _person(tracks: TrackSet, ped_id: int, frames: np.ndarray) -> np.ndarray:
@@ -188,10 +181,10 @@ def build(
     timeout_s: float = TIMEOUT_S,
     world_factory: Callable[[scenario_mod.Scenario, int], World] = world_build,
 ) -> BenchEpisode:
-    """Read the window's data file (once per process), make the scenario and build its episode
-    (`world_factory`: `twin.bench.worlds.WorldCache` to reuse compiled worlds)."""
+    """Read the window's recording (`windows.recording_tracks`, once per process), make the scenario and
+    build its episode (`world_factory`: `twin.bench.worlds.WorldCache` to reuse compiled worlds)."""
     data_dir = Path(data_dir).resolve()
-    tracks = _tracks(data_dir, window.file)
+    tracks = recording_tracks(data_dir, window.file)
     take = takeover(window, ped_id, tracks)
     sc = scenario(
         window, take, planner, params, tangible=tangible, seed=seed, first_frame=tracks.first_frame, timeout_s=timeout_s

@@ -25,6 +25,7 @@ still ends within their own file.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
@@ -160,8 +161,15 @@ def recording_files(file: str) -> tuple[str, ...]:
 
 
 def recording_tracks(data_dir: Path, file: str) -> TrackSet:
-    """The tracks of a window's recording (`recording_files`), `file` relative to `data_dir`."""
-    return read_recording([Path(data_dir) / f for f in recording_files(file)])
+    """The tracks of a window's recording (`recording_files`), `file` relative to `data_dir`; read once
+    per process (the windows, every takeover and every analysis of a recording share them; a
+    `TrackSet` is read-only)."""
+    return _read_recording(Path(data_dir).resolve(), file)
+
+
+@functools.lru_cache(maxsize=8)
+def _read_recording(data_dir: Path, file: str) -> TrackSet:
+    return read_recording([data_dir / f for f in recording_files(file)])
 
 
 def univ_windows(data_dir: Path) -> tuple[Window, ...]:
