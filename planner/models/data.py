@@ -60,9 +60,15 @@ class Sequence:
     # (F, P, 2) m/s, the tracked velocity at each grid instant: the velocity of the recording's segment
     # the person is on (at a sample the one arriving there; zero at a first sample), as the twin's
     # observations carry it. Across a gap inside a track (the benchmark files have none) positions and
-    # velocity span the gap, where the twin shows nobody. None: the difference over one grid step,
-    # which is that velocity when every sample lies on the grid.
+    # velocity span the gap, where the twin shows nobody. Not given: the difference over one grid step
+    # (set on construction), which is that velocity when every sample lies on the grid.
     vel: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.vel is None:
+            moved = self.valid[1:] & self.valid[:-1]
+            step = np.where(moved[..., None], (self.xy[1:] - self.xy[:-1]) / self.grid_s, 0.0)
+            object.__setattr__(self, "vel", np.concatenate([np.zeros((1, *self.xy.shape[1:])), step]))
 
     @property
     def substeps(self) -> int:
@@ -229,14 +235,8 @@ def windows_from_sequence(
     # pad the start with untracked steps, so people seen from the first frame on get short,
     # zero-padded histories like everyone else
     pad = (OBS_STEPS - 1) * n
-    if seq.vel is None:
-        moved = seq.valid[1:] & seq.valid[:-1]
-        diff = np.where(moved[..., None], (seq.xy[1:] - seq.xy[:-1]) / seq.grid_s, 0.0)
-        seq_vel = np.concatenate([np.zeros((1, *seq.xy.shape[1:])), diff])
-    else:
-        seq_vel = seq.vel
     xy = np.concatenate([np.zeros((pad, *seq.xy.shape[1:])), seq.xy])
-    vel = np.concatenate([np.zeros((pad, *seq.xy.shape[1:])), seq_vel])
+    vel = np.concatenate([np.zeros((pad, *seq.xy.shape[1:])), seq.vel])
     valid = np.concatenate([np.zeros((pad, seq.valid.shape[1]), dtype=bool), seq.valid])
     seq = Sequence(seq.name, xy, valid, seq.ped_ids, seq.grid_s, vel)
     F, P = seq.valid.shape
