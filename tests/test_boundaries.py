@@ -23,7 +23,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PLANNER = ROOT / "planner"
 FORBIDDEN = frozenset({"mujoco", "dm_control", "twin", "mcap", "mcap_ros2", "imageio"})
-ALLOWED_THIRD_PARTY = frozenset({"numpy", "torch", "planner"})
+# numba and its llvmlite: the compiler of the NAR rollout (planner/models/nar_kernel.py), no simulator
+ALLOWED_THIRD_PARTY = frozenset({"numpy", "torch", "numba", "llvmlite", "planner"})
 
 
 def imported_modules(source: str, module: str, is_package: bool = False) -> list[tuple[int, str]]:
@@ -73,7 +74,7 @@ def violations(source: str, module: str, is_package: bool = False) -> list[str]:
             bad.append(f"{module}:{line}: imports {name} (planner/ must not depend on the simulator side)")
         elif top not in stdlib and top not in ALLOWED_THIRD_PARTY and top != "__future__":
             # A name found only via `from x import y` need not be a module; the module x is what counts.
-            bad.append(f"{module}:{line}: imports {name} (planner/ may import only numpy, torch, stdlib, planner)")
+            bad.append(f"{module}:{line}: imports {name} (planner/ may import only numpy, torch, numba, stdlib, planner)")
     return bad
 
 

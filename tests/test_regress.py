@@ -28,6 +28,7 @@ def test_suite_has_the_promised_scenarios() -> None:
         "crossing_crowd",
         "univ_window",
         "mppi_crossing",
+        "mppi_nar_crossing",
     } <= names
     for name in names:
         assert (GOLDEN / f"{name}.json").is_file(), f"no golden for {name}"

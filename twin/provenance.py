@@ -21,6 +21,7 @@ DISTRIBUTIONS = {
     "dm_control": "dm-control",
     "numpy": "numpy",
     "torch": "torch",
+    "numba": "numba",
     "mcap": "mcap",
     "mcap_ros2": "mcap-ros2-support",
 }

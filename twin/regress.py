@@ -70,6 +70,7 @@ def fingerprint() -> dict[str, Any]:
         "mujoco": v["mujoco"],
         "numpy": v["numpy"],
         "torch": v["torch"].split("+")[0],  # +cpu, +cu121: same kernels
+        "numba": v["numba"],  # the NAR rollout's route: numba's LLVM compiles it for this CPU
         "python": v["python"],
         "machine": platform.machine(),
         "system": platform.system(),

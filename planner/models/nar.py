@@ -25,10 +25,11 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
-from planner.models import common
+from planner.models import common, nar_kernel
 from planner.models.common import POS_SCALE, STEP_SCALE
 from planner.models.data import MAX_NEIGHBOURS, NEIGHBOUR_RADIUS_M, OBS_STEPS
 
@@ -262,38 +263,30 @@ class NAR(common.Saved, nn.Module):
         `rollout` of a scene encoded without them only where each agent's neighbours without them
         are the ones it would have had (`same_without`); the encoder sees only each agent's own history.
 
-        The same function as calling `step` for every agent and step (tests/planner/test_nar_rollout.py
-        keeps that reference and checks the two agree to float rounding), arranged for speed, since
-        MPPI-NAR runs it on 800 plans x 6 agents every planning step:
-        - feature-major state: every quantity is a stack of contiguous (A, K) planes (x, y, each
-          gate unit, ...) and the layers multiply from the left (W @ X), since elementwise kernels
-          on strided slices of a row-major (A, K, F) layout are slower than on contiguous memory;
-        - each agent's rotation is a broadcast (A, 1) factor;
-        - the input scales and biases folded into the weight matrices once per call, biases as a
-          constant-1 input row (an addmm first copies its bias into the whole output);
-        - the pooling's second bias added after the max (max(z) + b = max(z + b));
-        - an empty neighbour slot repeats the agent's nearest neighbour instead of being masked
-          (a duplicate does not change a max); agents with no neighbour pool to 0 as in `step`;
-        - the LSTM gates reordered [i, f, o, g]: one sigmoid for three.
-        benchmarks/learned_planners.py times it on the benchmark scene.
+        The same function as calling `step` for every agent and step, compiled
+        (`planner.models.nar_kernel`, numba): MPPI-NAR runs it on 800 plans x 6 agents every planning
+        step. tests/planner/test_nar_rollout.py holds it to the step-by-step loop over `step` (float64)
+        within 1e-5 m. Here the weights are folded for it once per call:
+        - the input scales and the biases into the weight matrices, biases as a constant-1 input;
+        - the pooling's second bias after the max (max(z) + b = max(z + b));
+        - an empty neighbour slot repeats the agent's nearest neighbour instead of being masked (a
+          duplicate does not change a max); agents with no neighbour pool to 0 as in `step`;
+        - the LSTM gates reordered [i, f, o, g], the input and hidden weights side by side.
+        Float32 only (the models' dtype). benchmarks/learned_planners.py times it on the benchmark scene.
         """
+        dtype = scene.origin.dtype
+        if dtype != torch.float32:
+            raise TypeError(f"NAR.rollout runs in float32, got a scene in {dtype}")
         cfg = self.config
         a_n, k_n, m_n = scene.origin.shape[0], batch, scene.nb_index.shape[1]
-        hid, pool = cfg.hidden, cfg.pool
-        n = a_n * k_n
-        dtype = scene.origin.dtype
-        cos, sin = scene.rot[:, 0, 0, None], scene.rot[:, 0, 1, None]  # (A, 1): R = [[c, s], [-s, c]]
-        cos3, sin3 = cos[:, None], sin[:, None]  # (A, 1, 1)
+        hid = cfg.hidden
+        k_p = -(-k_n // nar_kernel.LANES) * nar_kernel.LANES
 
-        def to_agent(vx: torch.Tensor, vy: torch.Tensor, cs: torch.Tensor, sn: torch.Tensor, out: torch.Tensor) -> None:
-            torch.mul(vx, cs, out=out[0]).addcmul_(vy, sn)
-            torch.mul(vy, cs, out=out[1]).addcmul_(vx, sn, value=-1.0)
+        def arr(t: torch.Tensor) -> np.ndarray:
+            return np.ascontiguousarray(t.detach().numpy())
 
         l1, l2 = self.pool_mlp[0], self.pool_mlp[2]
-        # pooling input rows [rel pos (2), rel step (2), 1] in the agent frame
         w1 = torch.cat([l1.weight[:, :2] * POS_SCALE, l1.weight[:, 2:] * STEP_SCALE, l1.bias[:, None]], 1)
-        w2, b2 = l2.weight, l2.bias[:, None, None]
-        # LSTM input rows [ego step (2), goal (2), pooled (P), h (H), 1], gate rows [i, f, o, g]
         wih = self.cell.weight_ih
         order = torch.cat([torch.arange(0, 2 * hid), torch.arange(3 * hid, 4 * hid), torch.arange(2 * hid, 3 * hid)])
         w_in = torch.cat(
@@ -305,97 +298,62 @@ class NAR(common.Saved, nn.Module):
                 (self.cell.bias_ih + self.cell.bias_hh)[:, None],
             ],
             1,
-        )[order].contiguous()
-        w_head, b_head = self.head.weight, self.head.bias[:, None]
-        nb_flat = torch.where(scene.nb_mask, scene.nb_index, scene.nb_index[:, :1]).reshape(-1)
-        all_have = bool(scene.nb_mask.all())
-        has_nb = scene.nb_mask.any(1).to(dtype)[:, None]  # (A, 1)
+        )[order]
+        nb_flat = torch.where(scene.nb_mask, scene.nb_index, scene.nb_index[:, :1])
+        pool_scale = scene.nb_mask.any(1).to(dtype)
+        last, last_nb, last_scale = -1, nb_flat, pool_scale
         if alone is not None:
             if alone.dtype != torch.bool or alone.shape != (a_n,):
                 raise TypeError(f"alone must be an ({a_n},) bool mask, got {alone.dtype} {tuple(alone.shape)}")
-            # last column: a slot holding a hidden agent repeats one of the agent's visible
+            # the last column: a slot holding a hidden agent repeats one of the agent's visible
             # neighbours instead (a duplicate does not change the max); none visible pools to 0
-            hidden = alone[nb_flat.view(a_n, m_n)]  # (A, M)
-            visible = scene.nb_mask & ~alone[scene.nb_index]
-            has_visible = visible.any(1).to(dtype)  # (A,)
+            hidden = alone[nb_flat]  # (A, M)
+            last_scale = (scene.nb_mask & ~alone[scene.nb_index]).any(1).to(dtype)
             slots = torch.arange(m_n).expand(a_n, m_n)
             substitute = torch.where(hidden, (~hidden).to(torch.int8).argmax(1, keepdim=True), slots)
+            last, last_nb = k_n - 1, torch.gather(nb_flat, 1, substitute)
+        chunks = k_p // nar_kernel.LANES
 
-        # planes x, y, step x, step y, goal x, goal y (world; the goal relative to the agent), so that
-        # the rotations below take two vectors per call: (position, step) of the neighbours, (step,
-        # goal) of the agent
-        state = torch.empty(6, a_n, k_n, dtype=dtype)
-        state[:2] = scene.origin.t()[:, :, None]
-        state[2:4] = scene.step.t()[:, :, None]
-        pos, step, goal_rel_world, kin = state[:2], state[2:4], state[4:6], state[:4]
-        own = state[2:6].view(2, 2, a_n, k_n).transpose(0, 1)  # (x | y, step | goal, A, K)
-        x = torch.empty(4 + pool + hid + 1, a_n, k_n, dtype=dtype)
-        pooled, h = x[4 : 4 + pool], x[4 + pool : 4 + pool + hid]
-        own_local = x[0:4].view(2, 2, a_n, k_n).transpose(0, 1)  # rows ego step (2), goal (2)
-        h.copy_(scene.h.t()[:, :, None])
-        x[-1] = 1.0
-        x2 = x.view(-1, n)
-        rel = torch.empty(5, a_n, m_n, k_n, dtype=dtype)
-        rel[4] = 1.0
-        rel_pair = rel[0:4].view(2, 2, a_n, m_n, k_n).transpose(0, 1)  # (x | y, position | step, ...)
-        c = scene.c.t()[:, :, None].expand(hid, a_n, k_n).reshape(hid, n)
-        goal_xy = goals.t()[:, :, None]  # (2, A, 1)
-        ll = torch.zeros(a_n, k_n, dtype=dtype)
-        action = torch.empty(2, a_n, k_n, dtype=dtype)
-        if noise is not None:
-            noise = noise.permute(1, 3, 2, 0).contiguous()  # (T, 2, A, K)
-        if fixed_mask is not None:
+        def by_chunk(t: torch.Tensor) -> np.ndarray:
+            """(K, T, X, 2) -> (C, T, 2, X, LANES), the padding plans zero."""
+            padded = torch.zeros((k_p,) + t.shape[1:], dtype=dtype)
+            padded[:k_n] = t
+            return arr(padded.view(chunks, nar_kernel.LANES, *t.shape[1:]).permute(0, 2, 4, 3, 1))
+
+        noise_p = np.empty((0, horizon, 2, a_n, nar_kernel.LANES), np.float32) if noise is None else by_chunk(noise)
+        fixed_of = np.full(a_n, -1, np.int32)
+        if fixed_mask is None:
+            fixed_p = np.empty((chunks, horizon, 2, 0, nar_kernel.LANES), np.float32)
+        else:
             fixed = torch.nonzero(fixed_mask).reshape(-1)
-            # (T, 2, F, K) for the F fixed agents, gathered once (from the strided view per step it
-            # cost a quarter of the rollout)
-            fixed_xy = torch.index_select(fixed_xy.permute(1, 3, 2, 0), 2, fixed)
-            cos_f, sin_f = cos[fixed], sin[fixed]
-            local = torch.empty(2, fixed.shape[0], k_n, dtype=dtype)
-        out = torch.empty(horizon, 2, a_n, k_n, dtype=dtype)
-        # index_select, not advanced indexing: the same copy, cheaper
-        gathered = torch.empty(4, a_n * m_n, k_n, dtype=dtype)
-        for t in range(horizon):
-            torch.index_select(kin, 1, nb_flat, out=gathered)
-            d = (gathered.view(4, a_n, m_n, k_n) - kin[:, :, None]).view(2, 2, a_n, m_n, k_n).transpose(0, 1)
-            to_agent(d[0], d[1], cos3, sin3, rel_pair)
-            z = torch.mm(w2, torch.mm(w1, rel.view(5, -1)).relu_()).view(pool, a_n, m_n, k_n)
-            if alone is not None:
-                last = z[..., -1]  # (P, A, M)
-                last.copy_(torch.gather(last, 2, substitute.expand(pool, a_n, m_n)))
-            torch.amax(z, 2, out=pooled)
-            pooled += b2
-            if not all_have:
-                pooled *= has_nb
-            if alone is not None:
-                pooled[..., -1] *= has_visible
-            torch.sub(goal_xy, pos, out=goal_rel_world)
-            to_agent(own[0], own[1], cos, sin, own_local)
-            gates = torch.mm(w_in, x2)  # (4H, A K)
-            sig = torch.sigmoid(gates[: 3 * hid])
-            c = torch.addcmul(sig[:hid] * torch.tanh(gates[3 * hid :]), sig[hid : 2 * hid], c)
-            torch.mul(sig[2 * hid :], torch.tanh(c), out=h.view(hid, n))
-            raw = torch.addmm(b_head, w_head, h.view(hid, n)).view(5, a_n, k_n)
-            mu = raw[:2] * (1.0 / STEP_SCALE)  # agent frame
-            # per diagonal, not one softplus over both planes: that moves elements between the
-            # kernel's vector loop and its scalar tail, which round differently
-            l11, l21, l22 = common.cholesky(raw[2:].movedim(0, -1))
-            if noise is None:
-                action.copy_(mu)
-            else:
-                torch.addcmul(mu[0], l11, noise[t, 0], out=action[0])
-                torch.addcmul(mu[1], l21, noise[t, 0], out=action[1]).addcmul_(l22, noise[t, 1])
-            if fixed_mask is not None:
-                planned = fixed_xy[t] - torch.index_select(pos, 1, fixed)  # (2, F, K) world
-                to_agent(planned[0], planned[1], cos_f, sin_f, local)
-                action.index_copy_(1, fixed, local)
-            # log N(action; mu, L L^T), L^-1 by forward substitution (common.gaussian_log_prob)
-            e = action - mu
-            w1e = e[0] / l11
-            w2e = (e[1] - l21 * w1e) / l22
-            ll -= w1e.square_().add_(w2e.square_()).mul_(0.5).add_(l11.log()).add_(l22.log()).add_(common.LOG_2PI)
-            # back to the world frame: R^T a
-            torch.mul(action[0], cos, out=step[0]).addcmul_(action[1], sin, value=-1.0)
-            torch.mul(action[0], sin, out=step[1]).addcmul_(action[1], cos)
-            pos += step
-            out[t] = pos
-        return out.permute(3, 0, 2, 1), ll.t()
+            fixed_of[fixed.numpy()] = np.arange(len(fixed), dtype=np.int32)
+            fixed_p = by_chunk(torch.index_select(fixed_xy, 2, fixed))
+        out = np.empty((chunks, horizon, 2, a_n, nar_kernel.LANES), np.float32)
+        ll = np.empty((chunks, a_n, nar_kernel.LANES), np.float32)
+        nar_kernel.kernel(hid, cfg.pool, m_n)(
+            arr(scene.origin),
+            arr(scene.step),
+            arr(scene.rot[:, 0, 0]),
+            arr(scene.rot[:, 0, 1]),
+            arr(scene.h),
+            arr(scene.c),
+            arr(goals.to(dtype)),
+            arr(nb_flat.to(torch.int32)),
+            arr(pool_scale),
+            arr(last_nb.to(torch.int32)),
+            arr(last_scale),
+            last,
+            arr(w1),
+            arr(l2.weight),
+            arr(l2.bias),
+            arr(w_in),
+            arr(self.head.weight),
+            arr(self.head.bias),
+            noise_p,
+            fixed_of,
+            fixed_p,
+            out,
+            ll,
+        )
+        xy = torch.from_numpy(out).permute(0, 4, 1, 3, 2).reshape(k_p, horizon, a_n, 2)[:k_n]
+        return xy, torch.from_numpy(ll).permute(0, 2, 1).reshape(k_p, a_n)[:k_n]

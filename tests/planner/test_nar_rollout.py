@@ -1,6 +1,8 @@
-"""NAR.rollout (arranged for speed) is the step-by-step policy: `NAR.step` for every agent and step."""
+"""NAR.rollout (compiled: planner/models/nar_kernel.py) is the policy `NAR.step` for every agent and step."""
 
 from __future__ import annotations
+
+import copy
 
 import pytest
 import torch
@@ -53,24 +55,40 @@ def _models() -> list[NAR]:
     return [fresh] + ([NAR.load(path)] if path.is_file() else [])
 
 
-@pytest.mark.parametrize("agents,spread", [(6, 1.0), (4, 6.0), (1, 1.0), (9, 2.0)])
-def test_rollout_equals_the_step_by_step_policy(agents: int, spread: float) -> None:
-    # spread 6 m leaves some agents without neighbours within 5 m (masked slots, empty pools);
-    # 9 agents: more than the 5 neighbour slots
-    g = torch.Generator().manual_seed(agents)
-    hist = torch.cumsum(torch.randn(agents, 8, 2, generator=g) * 0.3, 1)
+def _fuzzed_scene(seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
+    """Histories (A, 8, 2), validity (A, 8) and goals (A, 2) of a random crowd: 1 to 12 agents,
+    packed or spread (spread over 5 m leaves agents without neighbours: empty pools; more than 5
+    agents fill the neighbour slots), short histories, people standing still, far goals."""
+    g = torch.Generator().manual_seed(seed)
+    agents = int(torch.randint(1, 13, (1,), generator=g))
+    spread = float(torch.rand(1, generator=g)) * 8.0
+    speed = torch.rand(agents, 1, 1, generator=g) * 0.5 * (torch.rand(agents, 1, 1, generator=g) > 0.2)
+    hist = torch.cumsum(torch.randn(agents, 8, 2, generator=g) * speed, 1)
     hist = hist + torch.randn(agents, 1, 2, generator=g) * spread
     valid = torch.ones(agents, 8, dtype=torch.bool)
-    valid[-1, :5] = False  # a short history
-    k, t = 40, 12
-    fixed = hist[None, None, :, -1] + torch.randn(k, t, agents, 2, generator=g).cumsum(1) * 0.1
-    fixed_mask = torch.zeros(agents, dtype=torch.bool)
+    short = torch.randint(0, 7, (agents,), generator=g) * (torch.rand(agents, generator=g) < 0.3)
+    for a in range(agents):
+        valid[a, : int(short[a])] = False
+    goals = hist[:, -1] + torch.randn(agents, 2, generator=g) * 6.0
+    return hist, valid, goals, agents
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_rollout_equals_the_step_by_step_policy_in_float64(seed: int) -> None:
+    # the compiled float32 rollout against the definition (`NAR.step`, step by step, batch-major)
+    # computed in float64: 1e-5 m over the whole horizon, for means, samples, fixed agents and both
+    hist, valid, goals, agents = _fuzzed_scene(seed)
+    g = torch.Generator().manual_seed(100 + seed)
+    k, t = 70, 12  # more than one chunk of plans, the last one partly padding
+    fixed = hist[None, None, :, -1] + torch.randn(k, t, agents, 2, generator=g).cumsum(1) * 0.2
+    fixed_mask = torch.rand(agents, generator=g) < 0.3
     fixed_mask[0] = True
     noise = torch.randn(k, t, agents, 2, generator=g)
     for model in _models():
+        exact = copy.deepcopy(model).double()
         with torch.no_grad():
             scene = model.encode_scene(hist, valid)
-            goals = hist[:, -1] + torch.tensor([4.0, -1.0])
+            scene64 = exact.encode_scene(hist.double(), valid)
             for args in (
                 (None, None, None),
                 (noise, None, None),
@@ -78,14 +96,22 @@ def test_rollout_equals_the_step_by_step_policy(agents: int, spread: float) -> N
                 (noise, fixed, fixed_mask),
             ):
                 xy, ll = model.rollout(scene, goals, k, t, *args)
-                want_xy, want_ll = reference_rollout(model, scene, goals, k, t, *args)
+                args64 = tuple(a.double() if a is not None and a.is_floating_point() else a for a in args)
+                want_xy, want_ll = reference_rollout(exact, scene64, goals.double(), k, t, *args64)
                 assert xy.shape == (k, t, agents, 2) and ll.shape == (k, agents)
-                torch.testing.assert_close(xy, want_xy, atol=2e-5, rtol=0)
-                torch.testing.assert_close(ll, want_ll, atol=1e-3, rtol=1e-5)
-                if fixed_mask is not None and args[2] is not None:
-                    torch.testing.assert_close(
-                        xy[:, :, 0], fixed[:, :, 0], atol=2e-5, rtol=0
-                    )  # the robot follows its plan
+                assert xy.dtype == torch.float32
+                assert (xy.double() - want_xy).abs().max() < 1e-5
+                torch.testing.assert_close(ll.double(), want_ll, atol=1e-3, rtol=1e-5)
+                if args[2] is not None:  # the fixed agents follow their plans
+                    assert (xy[:, :, fixed_mask] - fixed[:, :, fixed_mask]).abs().max() < 1e-5
+
+
+def test_rollout_refuses_a_float64_scene() -> None:
+    model = _models()[0]
+    hist, valid = _crowd([(0.0, 0.0), (1.0, 0.0)])
+    scene = copy.deepcopy(model).double().encode_scene(hist.double(), valid)
+    with pytest.raises(TypeError, match="float32"):
+        model.rollout(scene, hist[:, -1].double(), 2, 3)
 
 
 def _crowd(positions: list[tuple[float, float]]) -> tuple[torch.Tensor, torch.Tensor]:
