@@ -13,12 +13,17 @@ of 0.4 s, 5 people within 5 m, the LoCoBot limits, an 800-beam scan of a room wi
 - `predictor_ms`: the learned predictors alone on the prepared problem: `begin` (once per
   planning step) and `predict` for K = 800 plans (once per MPPI iteration; CEM does it 3 times).
 - `nar_rollout_ms_by_size`: the NAR rollout of `predict` alone for fresh models of other widths.
+- `in_episode` (with `--episodes N` and the data, `TWIN_DATA`): the same planners' plan steps inside
+  real bench episodes (N test windows spread over the 412, each planner on the same window and
+  replaced person in turn, people intangible): the median over every plan call, and its ratio over
+  mppi's. The synthetic problem above has 5 people in a room; a UNIV window's crowd, costmap and
+  goals are the workload the bench pays.
 
 Weights: planner/weights/<model>.pt; while they are absent, freshly initialised models of the
 default size are used (speed does not depend on the weights' values) and `weights` says so.
 Threads: the planners' default (1 intra-op thread while planning; see SamplingParams.threads).
 
-Run: `.venv/bin/python benchmarks/learned_planners.py [--repeats 50] [--all]`
+Run: `.venv/bin/python benchmarks/learned_planners.py [--repeats 50] [--all] [--episodes 6]`
 (`--all` adds cem-nar, cem-niar, cem-hybrid, dwa-nar, gcbc-nar and gcbc-niar).
 """
 
@@ -80,6 +85,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=50)
     parser.add_argument("--all", action="store_true", help="also time the CEM, DWA and GCBC presets")
+    parser.add_argument("--episodes", type=int, default=0, help="also time N bench episodes (needs TWIN_DATA)")
     args = parser.parse_args()
     obs = observation()
     with tempfile.TemporaryDirectory() as tmp:
@@ -143,7 +149,35 @@ def main() -> None:
             breakdown[predictor.name] = {"begin_ms": median_ms(begin), "predict_800_ms": median_ms(predict)}
         out["predictor_ms"] = breakdown
         out["nar_rollout_ms_by_size"] = nar_sizes(planners["mppi-nar"].core, obs, args.repeats)
+    if args.episodes:
+        out["in_episode"] = in_episode(MAIN, args.episodes, source)
     print(json.dumps(out, indent=2))
+
+
+def in_episode(names: tuple[str, ...], count: int, source: str) -> dict[str, object]:
+    """Plan times inside `count` bench episodes per planner (module docstring), or why not."""
+    data = os.environ.get("TWIN_DATA")
+    if not data:
+        return {"skipped": "TWIN_DATA is not set"}
+    if not source.startswith("shipped"):
+        return {"skipped": "no shipped weights: bench episodes use them"}
+    from twin.bench import episodes, picks, windows
+
+    test = windows.univ_windows(Path(data))
+    chosen = test[:: max(1, len(test) // count)][:count]
+    calls: dict[str, list[float]] = {name: [] for name in names}
+    for window in chosen:
+        ped = picks.pick(window, 0, 0)
+        for name in names:
+            built = episodes.build(window, ped, name, {}, tangible=False, seed=0, data_dir=Path(data))
+            calls[name].extend(built.episode.run().plan_ms)
+    median = {name: statistics.median(times) for name, times in calls.items()}
+    return {
+        "windows": [f"{w.file}@{w.start_frame}" for w in chosen],
+        "plan_calls": {name: len(times) for name, times in calls.items()},
+        "plan_ms_median": median,
+        "ratio_over_mppi": {name: median[name] / median["mppi"] for name in names if name != "mppi"},
+    }
 
 
 def nar_sizes(core, obs, repeats: int) -> dict[str, float]:
