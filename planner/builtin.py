@@ -12,6 +12,7 @@ listing every name (`load_all`) imports them all.
 | cem-nar | cem | nar | imitation and social (weight 10) required, goal weight 3 |
 | cem-niar | cem | niar | imitation required |
 | cem-hybrid | cem | hybrid (NIAR people, NAR judges the plan) | imitation required |
+| cem-hybrid-l | cem, space latent | hybrid (the robot's NIAR noise is the decision variable) | imitation required |
 | dwa-nar | dwa-pred | nar | (DWA's own scoring) |
 | gcbc-nar | gcbc | nar | (no search) |
 | gcbc-niar | gcbc | niar | (no search) |

@@ -48,6 +48,10 @@ solve it: 1 evaluates every step under the conditionals of the most likely path 
 once per planning step, so phi3 costs no network pass per plan), p sweeps are exact for the first
 p steps, and `likelihood_passes = T` is the exact flow density (T decoder passes over K plans).
 
+The NIAR-based predictors (`niar`, `hybrid`) also decode robot paths from latent draws
+(`robot_paths(z)`: the robot agent's row of the goal-conditioned NIAR, toward the robot's goal among
+the people), the decision space of a CEM with `space: latent` (the paper's CEM-Hybrid-L).
+
 The hybrid model (the paper's CEM-Hybrid: "a hybrid NIAR and NAR goal-conditioned model") is read
 here as: NIAR forecasts the people (fast, and robot-unaware, as the benchmark's replayed people are)
 and NAR judges how human-like the robot's plan is among those people. Because the people do not
@@ -348,6 +352,7 @@ class _NIARForecast(_LearnedPredictor):
         mu, (l11, l21, l22) = self.niar.decode(self._cond, z)
         self._mode = (mu[:1], l11[:1], l21[:1], l22[:1])  # the robot's: (1, T, 2), (1, T) x 3
         self._rot = niar_scene.rot[0]  # (2, 2) world -> robot agent frame
+        self._origin = niar_scene.origin[0]  # (2,) world, the robot agent's frame origin
         actions = mu + common.colour(z, l11, l21, l22)  # = mu at z = 0
         world = common.to_frames(actions.cumsum(1), niar_scene.rot.transpose(1, 2)) + niar_scene.origin[:, None]
         self._joint = world.transpose(0, 1)  # (T, A, 2)
@@ -370,6 +375,18 @@ class _NIARForecast(_LearnedPredictor):
         if self._joint is None:
             raise RuntimeError(f"{self.name}: joint_mode called before begin")
         return self._joint[:steps]
+
+    @torch.no_grad()
+    def robot_paths(self, z: torch.Tensor) -> torch.Tensor:
+        """(K, T, 2) world positions after steps 1..T: the robot agent's paths that the
+        goal-conditioned NIAR decodes from latent draws z (K, T, 2), toward the robot's goal, among
+        this planning step's people (z = 0: its most likely path, `joint_mode`'s agent 0). What a
+        CEM over the latent space (`cem`'s space: latent) samples."""
+        if self._joint is None:
+            raise RuntimeError(f"{self.name}: robot_paths called before begin")
+        mu, (l11, l21, l22) = self.niar.decode(self._cond[:1].expand(z.shape[0], -1), z)
+        steps = mu + common.colour(z, l11, l21, l22)  # (K, T, 2) robot agent frame
+        return steps.cumsum(1) @ self._rot + self._origin
 
 
 @register_predictor("niar")

@@ -305,6 +305,7 @@ class PredictorSpec:
     provides_log_likelihood: bool  # phi3
     provides_unconditioned: bool  # phi4
     robot_policy: bool  # has joint_mode: a policy for the robot agent (what gcbc executes)
+    robot_latent: bool  # has robot_paths: the robot agent's paths from latent draws (cem's space: latent)
 
     def capabilities(self) -> dict[str, bool]:
         """The provides_* attributes, as critic_params takes them."""
@@ -326,10 +327,10 @@ def no_params(name: str, step_s: float, horizon_steps: int, params: Mapping[str,
 
 
 PREDICTORS: dict[str, PredictorSpec] = {
-    "constant_velocity": PredictorSpec(no_params, None, False, False, False, False),
-    "nar": PredictorSpec(learned_params, LEARNED_STEP_S, True, True, True, True),
-    "niar": PredictorSpec(learned_params, LEARNED_STEP_S, False, True, False, True),
-    "hybrid": PredictorSpec(learned_params, LEARNED_STEP_S, False, True, False, True),
+    "constant_velocity": PredictorSpec(no_params, None, False, False, False, False, False),
+    "nar": PredictorSpec(learned_params, LEARNED_STEP_S, True, True, True, True, False),
+    "niar": PredictorSpec(learned_params, LEARNED_STEP_S, False, True, False, True, True),
+    "hybrid": PredictorSpec(learned_params, LEARNED_STEP_S, False, True, False, True, True),
 }
 
 
@@ -529,20 +530,31 @@ class CEMParams(SamplingParams):
         iterations: refits per plan call (paper: 3).
         elite_fraction: share of the samples kept as elites, in (0, 1].
         min_noise_v_mps, min_noise_w_radps: floors of the refitted standard deviations.
+        space: what the Gaussian is over. "controls": the (v, w) sequences. "latent": the robot
+            agent's latent noise z (T x 2) of the predictor's NIAR (the paper's CEM-Hybrid-L), from
+            N(0, I) at every call; each draw is decoded into a path toward the robot's goal and
+            tracked into feasible controls (`TorchDynamics.track`). Needs a predictor with
+            `robot_paths` (niar, hybrid); noise_* and warm_start do not apply.
+        min_noise_latent: floor of the refitted latent standard deviations (space: latent).
     """
 
     iterations: int = 3
     elite_fraction: float = 0.1
     min_noise_v_mps: float = 0.02
     min_noise_w_radps: float = 0.05
+    space: str = "controls"
+    min_noise_latent: float = 0.05
 
     def validate(self, where: str) -> None:
         super().validate(where)
         require(self.iterations >= 1, where, f"iterations must be >= 1, got {self.iterations}")
         at_most(self, where, {"iterations": 100}, "each is a full batch evaluation per plan call")
         require(0 < self.elite_fraction <= 1, where, f"elite_fraction must be in (0, 1], got {self.elite_fraction}")
-        for name in ("min_noise_v_mps", "min_noise_w_radps"):
+        for name in ("min_noise_v_mps", "min_noise_w_radps", "min_noise_latent"):
             require(getattr(self, name) >= 0, where, f"{name} must be >= 0, got {getattr(self, name)}")
+        require(
+            self.space in ("controls", "latent"), where, f"space must be 'controls' or 'latent', got {self.space!r}"
+        )
 
 
 @dataclass(frozen=True)
@@ -686,6 +698,14 @@ class DWAPredParams(PredictionParams, DWAParams):
         require(self.people_clearance_m >= 0, where, f"people_clearance_m must be >= 0, got {self.people_clearance_m}")
 
 
+def latent_needs_paths(name: str, predictor: str) -> str:
+    """The message for a cem in latent space whose predictor cannot decode robot paths."""
+    return (
+        f"{name}: space 'latent' needs a predictor that decodes the robot's paths from latent noise "
+        f"(robot_paths); {predictor!r} has none: use niar or hybrid"
+    )
+
+
 def gcbc_needs_policy(name: str, predictor: str) -> str:
     """The message for a gcbc whose predictor has no policy for the robot."""
     return (
@@ -742,6 +762,8 @@ PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
         "cem",
         {"predictor": "hybrid", "predictor_params": {"stochastic": True}, "critics": {"imitation": _ON}},
     ),
+    # CEM over the hybrid model's latent space (the paper's CEM-Hybrid-L)
+    "cem-hybrid-l": ("cem", {"predictor": "hybrid", "space": "latent", "critics": {"imitation": _ON}}),
     "dwa-nar": ("dwa-pred", {"predictor": "nar"}),
     "gcbc-nar": ("gcbc", {"predictor": "nar"}),
     "gcbc-niar": ("gcbc", {"predictor": "niar"}),
@@ -806,4 +828,6 @@ def check(name: str, params: Mapping[str, Any], history_dt_s: float | None) -> A
             critic_params(p.critics, spec.capabilities(), name)
         if isinstance(p, GCBCParams) and not spec.robot_policy:
             raise ParameterError(gcbc_needs_policy(name, p.predictor), ("predictor",))
+        if isinstance(p, CEMParams) and p.space == "latent" and not spec.robot_latent:
+            raise ParameterError(latent_needs_paths(name, p.predictor), ("predictor",))
     return p

@@ -84,6 +84,38 @@ class TorchDynamics:
             previous = out[:, t]
         return out
 
+    def track(self, state0: torch.Tensor, current: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
+        """Feasible actions (K, T, 2) that follow (K, T, 2) world waypoints, one per step, from
+        `state0` (3,) with measured velocity `current` (2,).
+
+        Step by step from where the clipped actions so far have put the robot: toward the next
+        waypoint (chord d, heading h), request v = |d| / step_s and w = wrap(h - yaw) / step_s (the
+        robot ends the step facing the chord: a path that is straight along the robot's heading is
+        followed exactly, one off it is joined without overshooting in yaw), clip that into the
+        window of the previous action (`clip`), and integrate one step as `rollout` does. Sequential
+        over T by definition: each request depends on where the last one left the robot.
+        """
+        if waypoints.ndim != 3 or waypoints.shape[-1] != 2:
+            raise ValueError(f"waypoints must have shape (K, T, 2) (x_m, y_m), got {tuple(waypoints.shape)}")
+        k, t_len = waypoints.shape[:2]
+        dt = self.step_s
+        x, y, yaw = (state0[i].expand(k) for i in range(3))
+        previous = current.expand(k, ACTION_DIM)
+        out = waypoints.new_empty(k, t_len, ACTION_DIM)
+        for t in range(t_len):
+            dx, dy = waypoints[:, t, 0] - x, waypoints[:, t, 1] - y
+            turn = torch.remainder(torch.atan2(dy, dx) - yaw + math.pi, 2.0 * math.pi) - math.pi
+            request = torch.stack([torch.hypot(dx, dy) / dt, turn / dt], dim=-1)
+            previous = self.clip(request, previous)
+            out[:, t] = previous
+            v, dyaw = previous[:, 0], previous[:, 1] * dt
+            if self.exact:
+                step, direction = v * dt * torch.sinc(dyaw * (0.5 / math.pi)), yaw + 0.5 * dyaw
+            else:
+                step, direction = v * dt, yaw
+            x, y, yaw = x + step * torch.cos(direction), y + step * torch.sin(direction), yaw + dyaw
+        return out
+
     def rollout(self, state0: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Integrate (K, T, 2) feasible actions from `state0` (3,) or (K, 3); returns (K, T, 3).
 

@@ -74,7 +74,8 @@ def violations(source: str, module: str, is_package: bool = False) -> list[str]:
             bad.append(f"{module}:{line}: imports {name} (planner/ must not depend on the simulator side)")
         elif top not in stdlib and top not in ALLOWED_THIRD_PARTY and top != "__future__":
             # A name found only via `from x import y` need not be a module; the module x is what counts.
-            bad.append(f"{module}:{line}: imports {name} (planner/ may import only numpy, torch, numba, stdlib, planner)")
+            allowed = "numpy, torch, numba, stdlib, planner"
+            bad.append(f"{module}:{line}: imports {name} (planner/ may import only {allowed})")
     return bad
 
 

@@ -75,7 +75,9 @@ def test_mppi_nar_reaches_the_goal_in_univ():
     _reaches_goal_in_univ("mppi-nar")
 
 
-@pytest.mark.parametrize("planner", ["mppi-nar-nsi", "mppi-nar-st", "cem-hybrid-st", "mppi-tuned", "mppi-niar-tuned"])
+@pytest.mark.parametrize(
+    "planner", ["mppi-nar-nsi", "mppi-nar-st", "cem-hybrid-st", "cem-hybrid-l", "mppi-tuned", "mppi-niar-tuned"]
+)
 def test_the_ablation_and_tuned_presets_reach_the_goal_in_the_default_scenario(planner):
     # the paper's Table 1 (b) ablations and the twin's tuned presets, as shipped, in the default scenario
     # with its people

@@ -171,6 +171,36 @@ def test_niar_forecast_is_the_models_most_likely_sample(weights):
     torch.testing.assert_close(p.joint_mode(12), xy[0])
 
 
+@pytest.mark.parametrize("name", ["niar", "hybrid"])
+def test_robot_paths_are_the_niar_samples_of_the_robot_agent(weights, name):
+    # cem's latent space: the robot agent's row of NIAR.sample_scene for the same noise, the people's
+    # noise at 0 (each agent's conditional depends only on its own noise); z = 0 is the mode path
+    scene = _scene(WALKERS)
+    p = make_predictor(name, 0.4, 12, **predictor_params(name, weights))
+    p.begin(scene)
+    z = torch.randn(5, 12, 2, generator=torch.Generator().manual_seed(3))
+    hist, valid = learned.joint_history(scene)
+    joint_z = torch.zeros(5, 12, 1 + scene.count, 2)
+    joint_z[:, :, 0] = z
+    with torch.no_grad():
+        xy, _ = p.niar.sample_scene(p.niar.encode_scene(hist, valid), p.goals, joint_z)
+    torch.testing.assert_close(p.robot_paths(z), xy[:, :, 0])
+    torch.testing.assert_close(p.robot_paths(torch.zeros(1, 12, 2))[0], p.joint_mode(12)[:, 0])
+
+
+def test_latent_cem_needs_a_predictor_with_robot_paths(weights):
+    nar = predictor_params("nar", weights)
+    with pytest.raises(ParameterError, match="robot_paths") as e:
+        make("cem", CONTEXT, predictor="nar", predictor_params=nar, space="latent", samples=20)
+    assert e.value.key == ("predictor",)
+    from planner import settings
+
+    with pytest.raises(ParameterError, match="use niar or hybrid"):
+        settings.check("cem", {"predictor": "nar", "space": "latent"}, 0.4)
+    with pytest.raises(ParameterError, match="space must be 'controls' or 'latent'"):
+        make("cem", CONTEXT, space="z")
+
+
 def test_niar_density_with_full_passes_is_the_exact_flow_density(weights):
     scene = _scene(WALKERS)
     exact = make_predictor("niar", 0.4, 12, weights=weights["niar"], likelihood_passes=12)
@@ -395,10 +425,14 @@ def test_every_learned_planner_commands_within_the_limits(name, weights):
         assert ("imitation" in terms) == imitation and ("social" in terms) == social
 
 
-@pytest.mark.parametrize("name", ["mppi-nar", "mppi-niar", "cem-hybrid", "gcbc-nar"])
+@pytest.mark.parametrize("name", ["mppi-nar", "mppi-niar", "cem-hybrid", "cem-hybrid-l", "gcbc-nar"])
 def test_learned_planners_are_deterministic_for_a_seed(name, weights):
     def run(seed: int) -> np.ndarray:
-        return drive(name, (6.0, 0.0), walkers=WALKERS, steps=3, seed=seed, **_preset_params(name, weights)).poses
+        # poses and the last plan: the first commands may all sit at the window's edges, seed or not
+        r = drive(
+            name, (6.0, 0.0), walkers=WALKERS, steps=3, seed=seed, keep_infos=True, **_preset_params(name, weights)
+        )
+        return np.concatenate([r.poses, r.infos[-1].plan_world])
 
     first = run(4)
     np.testing.assert_array_equal(first, run(4))

@@ -29,6 +29,7 @@ def test_a_predictor_spec_is_what_the_predictor_says_of_itself(name):
         predictor.provides_unconditioned,
     )
     assert spec.robot_policy == callable(getattr(predictor, "joint_mode", None))
+    assert spec.robot_latent == callable(getattr(predictor, "robot_paths", None))
     assert settings.LEARNED_STEP_S == STEP_S
 
 

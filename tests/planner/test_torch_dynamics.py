@@ -98,6 +98,33 @@ def test_rollout_quarter_circle_by_hand():
     np.testing.assert_allclose(out[0, -1].numpy(), [1.0, 1.0, math.pi / 2], atol=1e-5)
 
 
+@pytest.mark.parametrize("method", ["exact", "euler"])
+def test_track_follows_a_feasible_straight_path_exactly(method):
+    # heading 0.3 rad at 0.5 m/s: every chord is 0.2 m along the heading, so v = 0.2 / 0.4, w = 0
+    dyn = TorchDynamics(LIMITS, 0.4, method)
+    heading = torch.tensor([math.cos(0.3), math.sin(0.3)])
+    waypoints = (torch.arange(1, 7, dtype=torch.float32).view(1, 6, 1) * 0.2 * heading).expand(2, 6, 2)
+    out = dyn.track(t(0.0, 0.0, 0.3), t(0.5, 0.0), waypoints)
+    np.testing.assert_allclose(out.numpy(), np.tile([0.5, 0.0], (2, 6, 1)), atol=1e-6)
+    states = dyn.rollout(t(0.0, 0.0, 0.3), out)
+    np.testing.assert_allclose(states[..., :2].numpy(), waypoints.numpy(), atol=1e-6)
+
+
+def test_track_by_hand_clips_into_the_window():
+    # standing at the origin facing +x, a waypoint 0.2 m to the left: request v = 0.5 m/s and
+    # w = (pi/2) / 0.4 = 3.93 rad/s; the window from rest over 0.4 s is v <= 0.2, |w| <= 1.0 (bound).
+    # The arc (0.2, 1.0) for 0.4 s: dyaw 0.4, chord 0.08 * sinc along 0.2 rad -> the next request
+    dyn = TorchDynamics(LIMITS, 0.4)
+    out = dyn.track(torch.zeros(3), torch.zeros(2), torch.tensor([[[0.0, 0.2], [0.0, 0.2]]]))
+    np.testing.assert_allclose(out[0, 0].numpy(), [0.2, 1.0], atol=1e-6)
+    chord = 0.08 * math.sin(0.2) / 0.2
+    x, y = chord * math.cos(0.2), chord * math.sin(0.2)
+    dx, dy = -x, 0.2 - y
+    assert math.hypot(dx, dy) / 0.4 > 0.4  # beyond the window 0.2 +- 0.2
+    v, w = 0.4, min((math.atan2(dy, dx) - 0.4) / 0.4, 1.0)
+    np.testing.assert_allclose(out[0, 1].numpy(), [v, w], atol=1e-6)
+
+
 def test_shapes_are_checked_at_the_boundary():
     dyn = TorchDynamics(LIMITS, 0.4)
     with pytest.raises(ValueError, match=r"\(K, T, 2\)"):
