@@ -24,7 +24,7 @@ default size are used (speed does not depend on the weights' values) and `weight
 Threads: the planners' default (1 intra-op thread while planning; see SamplingParams.threads).
 
 Run: `.venv/bin/python benchmarks/learned_planners.py [--repeats 50] [--all] [--episodes 6]`
-(`--all` adds cem-nar, cem-niar, cem-hybrid, dwa-nar, gcbc-nar and gcbc-niar).
+(`--all` adds cem-nar, cem-niar, cem-hybrid, cem-hybrid-l, dwa-nar, gcbc-nar and gcbc-niar).
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ from tests.planner.toyworld import CONTEXT  # noqa: E402
 WARMUP = 5
 MAIN = ("mppi", "mppi-nar", "mppi-niar")
 TWO_THREADS = ("mppi-nar", "mppi-niar")
-OTHERS = ("cem-nar", "cem-niar", "cem-hybrid", "dwa-nar", "gcbc-nar", "gcbc-niar")
+OTHERS = ("cem-nar", "cem-niar", "cem-hybrid", "cem-hybrid-l", "dwa-nar", "gcbc-nar", "gcbc-niar")
 
 
 def weights(folder: Path) -> tuple[dict[str, str], str]:

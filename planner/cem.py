@@ -71,8 +71,9 @@ class CEMPlanner(SamplingPlanner):
             chosen = draw[elite] if latent else ev.actions[elite]  # (E, T, 2)
             mean = chosen.mean(dim=0)
             std = torch.maximum(chosen.std(dim=0, correction=0), self._floor)
-        if latent:
-            mean = ev.actions[elite].mean(dim=0)  # a convex combination of feasible sequences: feasible
+        # the plan: the last elites' mean feasible actions (in controls space the refitted mean itself),
+        # a convex combination of feasible sequences and so feasible
+        mean = ev.actions[elite].mean(dim=0)
         weights = torch.zeros(p.samples, dtype=DTYPE)
         weights[elite] = 1.0 / self._elites
         return mean, ev, weights, {"iterations": float(p.iterations), "elites": float(self._elites)}

@@ -21,7 +21,6 @@ The predictor must offer `joint_mode(steps) -> (steps, 1 + H, 2)` (the learned `
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -34,26 +33,14 @@ from planner.progress import StallWatch
 from planner.registry import register
 from planner.sampling import DTYPE, LocalSceneBuilder, torch_threads
 from planner.settings import GCBCParams, gcbc_needs_policy
-from planner.torch_dynamics import TorchDynamics
+from planner.torch_dynamics import TorchDynamics, arc_command
 
 
 def displacement_to_command(d_robot: np.ndarray, step_s: float) -> tuple[float, float]:
-    """(v_mps, w_radps) of the arc from the origin, heading +x, through `d_robot` (2,) in step_s.
-
-    E.g. d = (0.28, 0) in 0.4 s: (0.7, 0). d = (1, 1): phi = pi/2, s = sqrt(2) (pi/4) / sin(pi/4)
-    = pi/2 (a quarter circle of radius 1), so (v, w) = (pi/2, pi/2) / step_s.
-    Behind the robot (d_x <= 0): (0, phi / step_s), turning on the spot toward it.
-    """
-    dx, dy = float(d_robot[0]), float(d_robot[1])
-    chord = math.hypot(dx, dy)
-    if chord < 1e-9:
-        return 0.0, 0.0
-    phi = 2.0 * math.atan2(dy, dx)
-    if dx <= 0.0:
-        return 0.0, phi / step_s
-    half = 0.5 * phi
-    s = chord if abs(half) < 1e-9 else chord * half / math.sin(half)
-    return s / step_s, phi / step_s
+    """(v_mps, w_radps) of the arc from the origin, heading +x, through `d_robot` (2,) in step_s
+    (`torch_dynamics.arc_command`, in float64)."""
+    v, w = arc_command(torch.as_tensor(np.asarray(d_robot, dtype=float)), step_s).tolist()
+    return v, w
 
 
 @register("gcbc")

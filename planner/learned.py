@@ -49,8 +49,8 @@ once per planning step, so phi3 costs no network pass per plan), p sweeps are ex
 p steps, and `likelihood_passes = T` is the exact flow density (T decoder passes over K plans).
 
 The NIAR-based predictors (`niar`, `hybrid`) also decode robot paths from latent draws
-(`robot_paths(z)`: the robot agent's row of the goal-conditioned NIAR, toward the robot's goal among
-the people), the decision space of a CEM with `space: latent` (the paper's CEM-Hybrid-L).
+(`robot_paths(z)`: the robot agent's row of the goal-conditioned NIAR, toward the robot's goal, given
+the people's observed pasts), the decision space of a CEM with `space: latent` (the paper's CEM-Hybrid-L).
 
 The hybrid model (the paper's CEM-Hybrid: "a hybrid NIAR and NAR goal-conditioned model") is read
 here as: NIAR forecasts the people (fast, and robot-unaware, as the benchmark's replayed people are)
@@ -379,8 +379,8 @@ class _NIARForecast(_LearnedPredictor):
     @torch.no_grad()
     def robot_paths(self, z: torch.Tensor) -> torch.Tensor:
         """(K, T, 2) world positions after steps 1..T: the robot agent's paths that the
-        goal-conditioned NIAR decodes from latent draws z (K, T, 2), toward the robot's goal, among
-        this planning step's people (z = 0: its most likely path, `joint_mode`'s agent 0). What a
+        goal-conditioned NIAR decodes from latent draws z (K, T, 2), toward the robot's goal, given
+        this planning step's observed people (z = 0: its most likely path, `joint_mode`'s agent 0). What a
         CEM over the latent space (`cem`'s space: latent) samples."""
         if self._joint is None:
             raise RuntimeError(f"{self.name}: robot_paths called before begin")

@@ -324,7 +324,9 @@ class SamplingCore:
         cost_terms = {name: float((weights * cost).sum()) for name, cost in ev.terms.items()}
         cost_terms["total"] = float(sum(cost_terms.values()))
         logged = self._logged
-        best = int(torch.argmax(weights))
+        # the heaviest plan, the cheapest among equal weights (CEM's elites all weigh 1 / E)
+        heaviest = weights == weights.max()
+        best = int(torch.argmin(torch.where(heaviest, ev.total, torch.full_like(ev.total, math.inf))))
         prediction = ev.prediction.xy[best]  # (T, H, 2)
         diagnostics = {
             "people": float(problem.scene.count),

@@ -88,32 +88,26 @@ class TorchDynamics:
         """Feasible actions (K, T, 2) that follow (K, T, 2) world waypoints, one per step, from
         `state0` (3,) with measured velocity `current` (2,).
 
-        Step by step from where the clipped actions so far have put the robot: toward the next
-        waypoint (chord d, heading h), request v = |d| / step_s and w = wrap(h - yaw) / step_s (the
-        robot ends the step facing the chord: a path that is straight along the robot's heading is
-        followed exactly, one off it is joined without overshooting in yaw), clip that into the
-        window of the previous action (`clip`), and integrate one step as `rollout` does. Sequential
-        over T by definition: each request depends on where the last one left the robot.
+        Step by step from where the clipped actions so far have put the robot: the chord to the next
+        waypoint, in the robot's frame, becomes the arc through it (`arc_command`; behind the robot,
+        a turn on the spot; on it, a stop), clipped into the window of the previous action (`clip`)
+        and integrated one step (`rollout`). With the exact rollout a feasible arc or straight line
+        is followed exactly. Sequential over T by definition: each request depends on where the last
+        one left the robot.
         """
         if waypoints.ndim != 3 or waypoints.shape[-1] != 2:
             raise ValueError(f"waypoints must have shape (K, T, 2) (x_m, y_m), got {tuple(waypoints.shape)}")
         k, t_len = waypoints.shape[:2]
-        dt = self.step_s
-        x, y, yaw = (state0[i].expand(k) for i in range(3))
+        state = state0.expand(k, STATE_DIM)
         previous = current.expand(k, ACTION_DIM)
         out = waypoints.new_empty(k, t_len, ACTION_DIM)
         for t in range(t_len):
-            dx, dy = waypoints[:, t, 0] - x, waypoints[:, t, 1] - y
-            turn = torch.remainder(torch.atan2(dy, dx) - yaw + math.pi, 2.0 * math.pi) - math.pi
-            request = torch.stack([torch.hypot(dx, dy) / dt, turn / dt], dim=-1)
-            previous = self.clip(request, previous)
+            d = waypoints[:, t] - state[:, :2]
+            cos, sin = torch.cos(state[:, 2]), torch.sin(state[:, 2])
+            d_robot = torch.stack([cos * d[:, 0] + sin * d[:, 1], cos * d[:, 1] - sin * d[:, 0]], dim=-1)
+            previous = self.clip(arc_command(d_robot, self.step_s), previous)
             out[:, t] = previous
-            v, dyaw = previous[:, 0], previous[:, 1] * dt
-            if self.exact:
-                step, direction = v * dt * torch.sinc(dyaw * (0.5 / math.pi)), yaw + 0.5 * dyaw
-            else:
-                step, direction = v * dt, yaw
-            x, y, yaw = x + step * torch.cos(direction), y + step * torch.sin(direction), yaw + dyaw
+            state = self.rollout(state, previous.unsqueeze(1))[:, 0]
         return out
 
     def rollout(self, state0: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -139,3 +133,24 @@ class TorchDynamics:
         x = state0[..., 0:1] + torch.cumsum(step * torch.cos(direction), dim=1)
         y = state0[..., 1:2] + torch.cumsum(step * torch.sin(direction), dim=1)
         return torch.stack([x, y, yaw_end], dim=-1)
+
+
+def arc_command(d_robot: torch.Tensor, step_s: float) -> torch.Tensor:
+    """(..., 2) (v_mps, w_radps) of the arcs from the origin, heading +x, through `d_robot` (..., 2)
+    (robot frame) in step_s: turning angle phi = 2 atan2(d_y, d_x), arc length s = |d| (phi / 2) /
+    sin(phi / 2), (v, w) = (s, phi) / step_s.
+
+    E.g. d = (0.28, 0) in 0.4 s: (0.7, 0). d = (1, 1): phi = pi/2, s = sqrt(2) (pi/4) / sin(pi/4)
+    = pi/2 (a quarter circle of radius 1), so (v, w) = (pi/2, pi/2) / step_s.
+    Behind the robot (d_x <= 0): (0, phi / step_s), turning on the spot toward it; on the robot
+    (|d| < 1e-9 m): (0, 0).
+    """
+    dx, dy = d_robot[..., 0], d_robot[..., 1]
+    chord = torch.hypot(dx, dy)
+    phi = 2.0 * torch.atan2(dy, dx)
+    # half / sin(half) = 1 / sinc(half / pi), finite at 0; |half| < pi where it is used (d_x > 0)
+    s = chord / torch.sinc(phi * (0.5 / math.pi))
+    ahead = dx > 0.0
+    v = torch.where(ahead, s, torch.zeros_like(s))
+    w = torch.where(chord < 1e-9, torch.zeros_like(phi), phi)
+    return torch.stack([v, w], dim=-1) / step_s

@@ -281,6 +281,19 @@ class NAR(common.Saved, nn.Module):
         a_n, k_n, m_n = scene.origin.shape[0], batch, scene.nb_index.shape[1]
         hid = cfg.hidden
         k_p = -(-k_n // nar_kernel.LANES) * nar_kernel.LANES
+        # the kernel reads these without bounds checks: a wrong shape would read past them
+        if tuple(goals.shape) != (a_n, 2):
+            raise ValueError(f"goals must be ({a_n}, 2), got {tuple(goals.shape)}")
+        if noise is not None and tuple(noise.shape) != (k_n, horizon, a_n, 2):
+            raise ValueError(f"noise must be ({k_n}, {horizon}, {a_n}, 2), got {tuple(noise.shape)}")
+        if fixed_mask is not None:
+            if fixed_mask.dtype != torch.bool or tuple(fixed_mask.shape) != (a_n,):
+                raise TypeError(
+                    f"fixed_mask must be an ({a_n},) bool mask, got {fixed_mask.dtype} {tuple(fixed_mask.shape)}"
+                )
+            if fixed_xy is None or tuple(fixed_xy.shape) != (k_n, horizon, a_n, 2):
+                got = None if fixed_xy is None else tuple(fixed_xy.shape)
+                raise ValueError(f"fixed_xy must be ({k_n}, {horizon}, {a_n}, 2) with fixed_mask, got {got}")
 
         def arr(t: torch.Tensor) -> np.ndarray:
             return np.ascontiguousarray(t.detach().numpy())

@@ -13,7 +13,8 @@ block and every innermost loop over the lanes, which LLVM vectorises.
   exponent set by an int/float bitcast (`_as_float`): libm's scalar calls do not vectorise, and a
   vector math library (SVML) rounds differently per CPU. Sigmoid, tanh and softplus build on them.
 - No fast-math beyond FMA contraction (`fastmath={"contract"}`): IEEE single precision in program
-  order, so the vector width (AVX2 or AVX-512) does not enter the result; a CPU without FMA rounds
+  order, so the vector width (AVX2 or AVX-512) should not enter the result (expected, not yet checked
+  on an AVX2 machine: only an AVX-512 class has an mppi_nar_crossing golden); a CPU without FMA rounds
   differently (the regression fingerprint holds the FP flags and numba's version).
 - The plans are padded to whole chunks; the padding computes from zeros and is cut off.
 

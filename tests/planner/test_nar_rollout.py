@@ -9,7 +9,7 @@ import torch
 
 from planner.learned import default_weights
 from planner.models import common
-from planner.models.nar import NAR, same_without
+from planner.models.nar import NAR, NARConfig, same_without
 
 
 def reference_rollout(model: NAR, scene, goals, batch, horizon, noise=None, fixed_xy=None, fixed_mask=None):
@@ -55,6 +55,14 @@ def _models() -> list[NAR]:
     return [fresh] + ([NAR.load(path)] if path.is_file() else [])
 
 
+def _other_widths() -> list[NAR]:
+    """Fresh models whose LSTM input is blocked (more than 32 inputs: widths 16 and 32) or whose
+    pooling is narrower than the state (8 and 4): other code paths of the kernel."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(4)
+        return [NAR(NARConfig(hidden=h, pool=p)).eval() for h, p in ((16, 16), (32, 32), (8, 4))]
+
+
 def _fuzzed_scene(seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, int]:
     """Histories (A, 8, 2), validity (A, 8) and goals (A, 2) of a random crowd: 1 to 12 agents,
     packed or spread (spread over 5 m leaves agents without neighbours: empty pools; more than 5
@@ -75,6 +83,15 @@ def _fuzzed_scene(seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, 
 
 @pytest.mark.parametrize("seed", range(12))
 def test_rollout_equals_the_step_by_step_policy_in_float64(seed: int) -> None:
+    _check_against_float64(seed, _models())
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_rollout_of_other_widths_equals_the_step_by_step_policy_in_float64(seed: int) -> None:
+    _check_against_float64(seed, _other_widths())
+
+
+def _check_against_float64(seed: int, models: list[NAR]) -> None:
     # the compiled float32 rollout against the definition (`NAR.step`, step by step, batch-major)
     # computed in float64: 1e-5 m over the whole horizon, for means, samples, fixed agents and both
     hist, valid, goals, agents = _fuzzed_scene(seed)
@@ -84,7 +101,7 @@ def test_rollout_equals_the_step_by_step_policy_in_float64(seed: int) -> None:
     fixed_mask = torch.rand(agents, generator=g) < 0.3
     fixed_mask[0] = True
     noise = torch.randn(k, t, agents, 2, generator=g)
-    for model in _models():
+    for model in models:
         exact = copy.deepcopy(model).double()
         with torch.no_grad():
             scene = model.encode_scene(hist, valid)
@@ -141,7 +158,7 @@ def test_the_alone_column_is_the_rollout_of_the_others_alone(agents: int, spread
     hist = torch.cumsum(torch.randn(agents, 8, 2, generator=g) * 0.3, 1)
     hist = hist + torch.randn(agents, 1, 2, generator=g) * spread
     valid = torch.ones(agents, 8, dtype=torch.bool)
-    k, t = 5, 12
+    k, t = 70, 12  # the hidden column in the second chunk of plans, as MPPI-NAR's 801st is in its 13th
     fixed = hist[None, None, :, -1] + torch.randn(k, t, agents, 2, generator=g).cumsum(1) * 0.1
     hidden = torch.zeros(agents, dtype=torch.bool)
     hidden[0] = True
@@ -166,3 +183,19 @@ def test_alone_must_be_a_bool_mask() -> None:
     scene = model.encode_scene(hist, valid)
     with pytest.raises(TypeError, match="alone must be an \\(3,\\) bool mask"):
         model.rollout(scene, hist[:, -1], 2, 3, alone=torch.tensor([0]))
+
+
+def test_rollout_refuses_inputs_of_the_wrong_shape() -> None:
+    # the compiled kernel does not check bounds: a short noise, plan or goals array would be read past
+    model = _models()[0]
+    hist, valid = _crowd([(0.0, 0.0), (1.0, 0.0), (2.0, 0.0)])
+    scene = model.encode_scene(hist, valid)
+    goals, mask = hist[:, -1], torch.tensor([True, False, False])
+    with pytest.raises(ValueError, match=r"goals must be \(3, 2\)"):
+        model.rollout(scene, goals[:2], 2, 4)
+    with pytest.raises(ValueError, match=r"noise must be \(2, 4, 3, 2\)"):
+        model.rollout(scene, goals, 2, 4, torch.zeros(2, 3, 3, 2))
+    with pytest.raises(ValueError, match=r"fixed_xy must be \(2, 4, 3, 2\)"):
+        model.rollout(scene, goals, 2, 4, None, torch.zeros(2, 3, 3, 2), mask)
+    with pytest.raises(TypeError, match="fixed_mask must be an"):
+        model.rollout(scene, goals, 2, 4, None, torch.zeros(2, 4, 3, 2), torch.tensor([1, 0, 0]))

@@ -10,7 +10,7 @@ import torch
 
 from planner.api import RobotLimits
 from planner.dynamics import clip_sequence, unicycle_rollout
-from planner.torch_dynamics import TorchDynamics
+from planner.torch_dynamics import TorchDynamics, arc_command
 
 LIMITS = RobotLimits()  # 0.7 m/s, 1.0 rad/s, 0.5 m/s^2, 3.2 rad/s^2
 
@@ -105,24 +105,44 @@ def test_track_follows_a_feasible_straight_path_exactly(method):
     heading = torch.tensor([math.cos(0.3), math.sin(0.3)])
     waypoints = (torch.arange(1, 7, dtype=torch.float32).view(1, 6, 1) * 0.2 * heading).expand(2, 6, 2)
     out = dyn.track(t(0.0, 0.0, 0.3), t(0.5, 0.0), waypoints)
-    np.testing.assert_allclose(out.numpy(), np.tile([0.5, 0.0], (2, 6, 1)), atol=1e-6)
+    np.testing.assert_allclose(out.numpy(), np.tile([0.5, 0.0], (2, 6, 1)), atol=1e-5)  # float32 at 1.2 m
     states = dyn.rollout(t(0.0, 0.0, 0.3), out)
     np.testing.assert_allclose(states[..., :2].numpy(), waypoints.numpy(), atol=1e-6)
 
 
-def test_track_by_hand_clips_into_the_window():
-    # standing at the origin facing +x, a waypoint 0.2 m to the left: request v = 0.5 m/s and
-    # w = (pi/2) / 0.4 = 3.93 rad/s; the window from rest over 0.4 s is v <= 0.2, |w| <= 1.0 (bound).
-    # The arc (0.2, 1.0) for 0.4 s: dyaw 0.4, chord 0.08 * sinc along 0.2 rad -> the next request
+def test_track_follows_a_feasible_arc_exactly():
+    # 0.3 m/s and 0.5 rad/s held: the waypoints of that arc give back the same action at every step
+    dyn = TorchDynamics(LIMITS, 0.4)
+    start = t(1.0, -2.0, 2.9)  # yaw near pi: the bearing wraps across +-pi on the way
+    waypoints = dyn.rollout(start, torch.full((1, 8, 2), 0.0) + t(0.3, 0.5))[..., :2]
+    out = dyn.track(start, t(0.3, 0.5), waypoints)
+    np.testing.assert_allclose(out.numpy(), np.tile([0.3, 0.5], (1, 8, 1)), atol=2e-5)
+
+
+def test_track_by_hand_turns_toward_a_waypoint_beside_it_and_stops_on_one_it_has_reached():
+    # at rest at the origin facing +x, a waypoint 0.2 m to the left (d_x = 0: not ahead): a turn on the
+    # spot, requested at 2 (pi/2) / 0.4 rad/s, clipped to the bound 1.0 (the window from rest: |w| <= 1.28)
     dyn = TorchDynamics(LIMITS, 0.4)
     out = dyn.track(torch.zeros(3), torch.zeros(2), torch.tensor([[[0.0, 0.2], [0.0, 0.2]]]))
-    np.testing.assert_allclose(out[0, 0].numpy(), [0.2, 1.0], atol=1e-6)
-    chord = 0.08 * math.sin(0.2) / 0.2
-    x, y = chord * math.cos(0.2), chord * math.sin(0.2)
-    dx, dy = -x, 0.2 - y
-    assert math.hypot(dx, dy) / 0.4 > 0.4  # beyond the window 0.2 +- 0.2
-    v, w = 0.4, min((math.atan2(dy, dx) - 0.4) / 0.4, 1.0)
-    np.testing.assert_allclose(out[0, 1].numpy(), [v, w], atol=1e-6)
+    np.testing.assert_allclose(out[0, 0].numpy(), [0.0, 1.0], atol=1e-6)
+    # then at yaw 0.4 it is ahead: bearing pi/2 - 0.4, phi = pi - 0.8, s = 0.2 (phi/2) / sin(phi/2)
+    phi = math.pi - 0.8
+    s = 0.2 * (phi / 2) / math.sin(phi / 2)
+    assert s / 0.4 > 0.2 and phi / 0.4 > 1.0  # beyond the window (v <= 0 + 0.2) and the bound
+    np.testing.assert_allclose(out[0, 1].numpy(), [0.2, 1.0], atol=1e-6)
+    # on the waypoint already, moving at (0.1, 0.3): a stop, as far as the window allows
+    here = dyn.track(torch.zeros(3), t(0.1, 0.3), torch.zeros(1, 1, 2))
+    np.testing.assert_allclose(here[0, 0].numpy(), [0.0, 0.0], atol=1e-6)
+
+
+def test_arc_command_by_hand():
+    # a quarter circle of radius 1 through (1, 1) in 0.4 s; straight ahead; behind: a turn on the spot
+    cases = torch.tensor([[1.0, 1.0], [0.28, 0.0], [-0.1, -0.1], [0.0, 0.0]], dtype=torch.float64)
+    out = arc_command(cases, 0.4).numpy()
+    np.testing.assert_allclose(out[0], [math.pi / 2 / 0.4, math.pi / 2 / 0.4])
+    np.testing.assert_allclose(out[1], [0.7, 0.0])
+    np.testing.assert_allclose(out[2], [0.0, 2 * math.atan2(-0.1, -0.1) / 0.4])
+    np.testing.assert_array_equal(out[3], [0.0, 0.0])
 
 
 def test_shapes_are_checked_at_the_boundary():
