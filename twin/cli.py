@@ -222,20 +222,26 @@ def _dispatch(args: argparse.Namespace) -> int:
 def _check(paths: list[Path], data_dir: Path | None) -> int:
     """Everything `twin run` finds wrong before it simulates: the schema, the planner's parameter
     objects (planner.registry.check: for the built-in planners without importing any planner
-    module, so without torch), the static map's size and the people file against the scenario.
-    Without a data directory a dataset's people are not checked, and the line says so."""
-    from twin import people, planners, staticmap
+    module, so without torch), the static map's size, the people file and the scene's obstacles
+    against the scenario. Without a data directory a dataset's people and a scene are not checked, and
+    the line says so."""
+    from twin import people, planners, scenes, staticmap
 
     status = EXIT_OK
     for path in paths:
         try:
             sc, resolved = scenario_mod.load(path)
             planners.check(sc)
-            staticmap.from_scenario(sc)
+            uses = {"people.dataset": sc.people is not None and sc.people.dataset is not None, "scene": sc.scene}
+            needs_data = [field for field, used in uses.items() if used]
             note = ""
-            if sc.people is not None and sc.people.dataset is not None and data_dir is None:
-                note = " (people.dataset not checked: no data directory; pass --data-dir DIR or set TWIN_DATA)"
+            if needs_data and data_dir is None:
+                unchecked = " and ".join(needs_data)
+                note = f" ({unchecked} not checked: no data directory; pass --data-dir DIR or set TWIN_DATA)"
+                staticmap.from_scenario(sc)
             else:
+                sc = scenes.resolve(sc, resolved, data_dir)
+                staticmap.from_scenario(sc)
                 people.replay_of(sc, resolved, data_dir)
             print(f"{path}: ok{note}")
         except (scenario_mod.ScenarioError, scenario_mod.DataDirError, people.DatasetError) as e:

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 import planner.api as papi
-from twin import names, planners
+from twin import names, planners, scenes
 from twin import people as people_mod
 from twin import scenario as scenario_mod
 from twin import world as world_mod
@@ -120,6 +120,7 @@ class Episode:
         For the bench, which builds many episodes from one file: `tracks`, the people file already read;
         `world_factory(scenario, people_count)`, a world ready at its start state (default: compile one);
         `robot_past`, the robot's positions before t = 0 in its observed history (a takeover's seed)."""
+        scenario = scenes.resolve(scenario, scenario_path, data_dir)
         replay = people_mod.replay_of(scenario, scenario_path, data_dir, tracks)
         world = world_factory(scenario, 0 if replay is None else len(replay.ids))
         model, data = world.model, world.data

@@ -300,6 +300,15 @@ class Scenario(_Model):
     goal: Goal
     people: People | None = None
     obstacles: tuple[Obstacle, ...] = ()
+    scene: Literal["eth", "hotel", "zara1", "zara2"] | None = Field(
+        None,
+        description=(
+            "an ETH/UCY recording's static obstacles (walls, the tram stop, shop fronts, the parked car), "
+            "rebuilt from the data directory's originals/ in that recording's benchmark frame and moved by "
+            "people.offset like its people (twin/scenes.py); they join obstacles for the physics, lidar, "
+            "static map and video"
+        ),
+    )
     lidar: Lidar = Field(default_factory=Lidar)
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     outputs: Outputs = Field(default_factory=Outputs)
@@ -443,20 +452,23 @@ def _consistency(sc: Scenario) -> list[tuple[tuple[str, ...], str]]:
                 f"({goal.tolerance_m:g} m): the episode would end at t = 0 as a success; move the goal",
             )
         )
-    # the base centre stays at least the chassis radius from an obstacle, so a goal that deep in
-    # (or that close outside) one is out of reach once no point within the tolerance is clear
-    clear = chassis_radius_m()
-    for i, o in enumerate(sc.obstacles):
+    problems.extend((("goal",), message) for message in goal_problems(sc, sc.obstacles, "obstacles"))
+    return problems
+
+
+def goal_problems(sc: Scenario, obstacles: tuple[Obstacle, ...], source: str) -> list[str]:
+    """What keeps the robot from the goal among `obstacles` (those of `source`: "obstacles", or a
+    scene's): the base centre stays at least the chassis radius from an obstacle, so a goal that deep
+    in (or that close outside) one is out of reach once no point within the tolerance is clear."""
+    goal, clear, problems = sc.goal, chassis_radius_m(), []
+    for i, o in enumerate(obstacles):
         depth = _depth(o, goal.x, goal.y)
         if depth + clear > goal.tolerance_m:
             where = f"{depth:.3g} m inside its edge" if depth >= 0 else f"{-depth:.3g} m from its edge"
             problems.append(
-                (
-                    ("goal",),
-                    f"({goal.x:g}, {goal.y:g}) is {where} (obstacles.{i}, a {o.type}); the robot's centre stays "
-                    f"{clear:g} m (its chassis radius) from obstacles, so it cannot come within tolerance_m "
-                    f"({goal.tolerance_m:g} m) of the goal; move the goal or the obstacle",
-                )
+                f"({goal.x:g}, {goal.y:g}) is {where} ({source}.{i}, a {o.type}); the robot's centre stays "
+                f"{clear:g} m (its chassis radius) from obstacles, so it cannot come within tolerance_m "
+                f"({goal.tolerance_m:g} m) of the goal; move the goal or the obstacle"
             )
     return problems
 

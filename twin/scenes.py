@@ -1,0 +1,272 @@
+"""The static obstacles of the ETH/UCY recordings, registered into each benchmark file's own frame.
+
+The benchmark files (`eth/test/biwi_eth.txt`, ...) drop the walls, the tram stop's shelter and poles,
+the shop fronts and the parked car that the recorded people walk around. They come back here from the
+OpenTraj copies of the originals (`originals/`, see the data's SOURCE.md), read at run time (nothing
+of the data is in this repository):
+
+| scene | recording | obstacles, from | into the benchmark frame |
+|---|---|---|---|
+| eth | seq_eth | map.xml: the two side walls and the end wall with its doorway | the fitted obsmat transform |
+| hotel | seq_hotel | map.xml: the shelter (closed outline) and three poles (circles) | the same |
+| zara1 | zara01 | static.txt: the shop front's outline, pixels through H.txt; map.xml: the car | the same |
+| zara2 | zara02 | map.xml: the shop front | the same |
+
+Frames. The originals' world frame (`obsmat.txt`, in which map.xml is written and into which H.txt
+maps pixels) is not always the benchmark file's: SOURCE.md warns that the UCY ones differ. The
+transform is fitted from the data on every load: the same people's tracks in both files (ped ids
+match), obsmat linearly interpolated at each benchmark sample's frame plus an offset (searched over
+-10..10 frames: the zara obsmat samples sit one frame after the benchmark's), and a least-squares
+affine map between them. For ETH and HOTEL it comes out the identity within 4 mm RMS, the rounding
+of the benchmark's 2 decimals; for zara01 it is an affine map (the benchmark frame is the video's
+pixels scaled per axis, the obsmat frame H.txt's, which has a skew), 0.1 mm RMS; zara02's obsmat is
+in a frame of its own, 7.5 mm RMS. `Registration` carries the residuals.
+
+Pixels. ETH's and UCY's H.txt take a pixel as (row, col); zara's static.txt lists (col, row).
+
+Map.xml segments outside the recording (both ends more than `EXTENT_MARGIN_M` beyond the tracks'
+bounding box) are dropped: zara01's map.xml also holds zara02's shop front, which lands off its image.
+
+Every obstacle is a wall `WALL_THICKNESS_M` thick (ETH's map draws its walls about 0.22 m wide) or,
+for the poles, a cylinder of map.xml's radius. tests/test_scenes.py checks that at most 0.5 % of each
+recording's samples fall inside them (a misregistered map puts people inside walls).
+"""
+
+from __future__ import annotations
+
+import functools
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from planner.tracks import DatasetError, TrackSet, read_tracks
+from twin.scenario import Cylinder, DataDirError, Pose2D, Scenario, ScenarioError, Wall, check_data_dir, goal_problems
+
+WALL_THICKNESS_M = 0.2
+WALL_HEIGHT_M = 1.0
+EXTENT_MARGIN_M = 2.0
+OFFSETS = range(-10, 11)  # obsmat frame - benchmark frame, searched
+
+
+@dataclass(frozen=True)
+class SceneSource:
+    """Where one scene's obstacles and frames come from, relative to the data directory."""
+
+    benchmark: str  # the benchmark file whose frame the obstacles are put in
+    originals: str  # the OpenTraj folder: obsmat.txt, H.txt, map.xml, static.txt
+    static_outline: bool  # static.txt (pixels) is an obstacle outline
+    map_xml: bool  # map.xml's lines and circles are obstacles
+
+
+SCENES: dict[str, SceneSource] = {
+    "eth": SceneSource("eth/test/biwi_eth.txt", "originals/ETH/seq_eth", False, True),
+    "hotel": SceneSource("hotel/test/biwi_hotel.txt", "originals/ETH/seq_hotel", False, True),
+    "zara1": SceneSource("zara1/test/crowds_zara01.txt", "originals/UCY/zara01", True, True),
+    # zara02's static.txt outline runs through people who stand at the shop window (UCY annotates heads);
+    # its map.xml front lies 0.7 m further in and bounds them
+    "zara2": SceneSource("zara2/test/crowds_zara02.txt", "originals/UCY/zara02", False, True),
+}
+
+
+@dataclass(frozen=True)
+class Registration:
+    """obsmat (originals' world frame) -> benchmark frame: x_b = A @ x_o + b, fitted on `samples` pairs."""
+
+    matrix: np.ndarray  # (2, 2)
+    offset: np.ndarray  # (2,)
+    frame_offset: int  # obsmat frame = benchmark frame + this
+    samples: int
+    rms_m: float
+    max_m: float
+
+    def apply(self, xy: np.ndarray) -> np.ndarray:
+        """(N, 2) originals' world -> (N, 2) benchmark frame."""
+        return np.asarray(xy, dtype=float) @ self.matrix.T + self.offset
+
+
+def _pairs(bench: TrackSet, obsmat: TrackSet, frame_offset: int) -> tuple[np.ndarray, np.ndarray]:
+    """(obsmat, benchmark) positions of the same people at the same instants: each benchmark sample with
+    the obsmat track interpolated at its frame + `frame_offset`, where that lies within the track."""
+    by_id = {t.ped_id: t for t in obsmat.tracks}
+    src, dst = [], []
+    for track in bench.tracks:
+        other = by_id.get(track.ped_id)
+        if other is None or len(other.frames) < 2:
+            continue
+        f = track.frames + frame_offset
+        within = (f >= other.frames[0]) & (f <= other.frames[-1])
+        if not within.any():
+            continue
+        f = f[within]
+        src.append(np.stack([np.interp(f, other.frames, other.xy[:, i]) for i in range(2)], axis=1))
+        dst.append(track.xy[within])
+    if not src:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    return np.concatenate(src), np.concatenate(dst)
+
+
+def _fit(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least-squares affine dst ~ A src + b; returns A, b and the residual distances."""
+    design = np.hstack([src, np.ones((len(src), 1))])
+    solution, *_ = np.linalg.lstsq(design, dst, rcond=None)  # (3, 2)
+    matrix, offset = solution[:2].T, solution[2]
+    return matrix, offset, np.linalg.norm(src @ matrix.T + offset - dst, axis=1)
+
+
+def register(bench: TrackSet, obsmat: TrackSet) -> Registration:
+    """The affine map from obsmat's frame to the benchmark file's, at the frame offset that fits best."""
+    best: Registration | None = None
+    for frame_offset in OFFSETS:
+        src, dst = _pairs(bench, obsmat, frame_offset)
+        if len(src) < 10:
+            continue
+        matrix, offset, residual = _fit(src, dst)
+        rms = float(np.sqrt(np.mean(residual**2)))
+        if best is None or rms < best.rms_m:
+            best = Registration(matrix, offset, frame_offset, len(src), rms, float(residual.max()))
+    if best is None:
+        raise ValueError(f"{bench.path} and {obsmat.path} share no people to register them by")
+    return best
+
+
+def _homography(path: Path) -> np.ndarray:
+    return np.loadtxt(path).reshape(3, 3)
+
+
+def pixels_to_world(homography: np.ndarray, row_col: np.ndarray) -> np.ndarray:
+    """(N, 2) pixels as (row, col), ETH's and UCY's H.txt convention -> (N, 2) world metres."""
+    p = np.hstack([np.asarray(row_col, dtype=float), np.ones((len(row_col), 1))]) @ homography.T
+    return p[:, :2] / p[:, 2:3]
+
+
+def _map_xml(path: Path) -> tuple[list[np.ndarray], list[tuple[float, float, float]]]:
+    """map.xml's lines as (2, 2) segments and its circles as (x, y, r), in the originals' world frame."""
+    root = ET.parse(path).getroot()
+    lines = [
+        np.array([[float(e.get("x1")), float(e.get("y1"))], [float(e.get("x2")), float(e.get("y2"))]])
+        for e in root.iter()
+        if e.tag.endswith("}Line") or e.tag == "Line"
+    ]
+    circles = [
+        (float(e.get("x")), float(e.get("y")), float(e.get("radius")))
+        for e in root.iter()
+        if e.tag.endswith("}Circle") or e.tag == "Circle"
+    ]
+    return lines, circles
+
+
+def _polylines(segments: list[np.ndarray]) -> list[np.ndarray]:
+    """Chain segments that meet end to start (within 1 mm) into polylines (K, 2), in order."""
+    chains: list[list[np.ndarray]] = []
+    for seg in segments:
+        if chains and np.linalg.norm(chains[-1][-1] - seg[0]) < 1e-3:
+            chains[-1].append(seg[1])
+        else:
+            chains.append([seg[0], seg[1]])
+    return [np.array(c) for c in chains]
+
+
+@dataclass(frozen=True)
+class SceneObstacles:
+    """One scene's obstacles in its benchmark file's frame, and how they got there."""
+
+    name: str
+    obstacles: tuple[Wall | Cylinder, ...]
+    registration: Registration
+    extent: np.ndarray  # (2, 2) the recording's bounding box [[x_min, y_min], [x_max, y_max]]
+
+
+@functools.cache
+def load(name: str, data_dir: Path) -> SceneObstacles:
+    """Scene `name`'s obstacles (walls and cylinders, in the benchmark frame), read from `data_dir`."""
+    source = SCENES[name]
+    folder = data_dir / source.originals
+    bench = read_tracks(data_dir / source.benchmark)
+    registration = register(bench, read_tracks(folder / "obsmat.txt", "obsmat"))
+    xy = np.concatenate([t.xy for t in bench.tracks])
+    extent = np.array([xy.min(axis=0), xy.max(axis=0)])
+
+    def within(points: np.ndarray) -> bool:
+        return bool(((points >= extent[0] - EXTENT_MARGIN_M) & (points <= extent[1] + EXTENT_MARGIN_M)).all())
+
+    outlines: list[np.ndarray] = []
+    circles: list[tuple[float, float, float]] = []
+    if source.static_outline:
+        col_row = np.loadtxt(folder / "static.txt", ndmin=2)
+        world = pixels_to_world(_homography(folder / "H.txt"), col_row[:, ::-1])
+        outlines.append(registration.apply(world))
+    if source.map_xml:
+        lines, round_ones = _map_xml(folder / "map.xml")
+        segments = [registration.apply(s) for s in lines]
+        outlines.extend(_polylines([s for s in segments if within(s)]))
+        for x, y, r in round_ones:
+            centre = registration.apply(np.array([[x, y]]))[0]
+            if within(centre[None]):
+                circles.append((float(centre[0]), float(centre[1]), r))
+    obstacles: list[Wall | Cylinder] = [
+        Wall(
+            type="wall",
+            points=tuple((round(float(x), 4), round(float(y), 4)) for x, y in line),
+            thickness_m=WALL_THICKNESS_M,
+            height_m=WALL_HEIGHT_M,
+        )
+        for line in outlines
+    ]
+    obstacles.extend(
+        Cylinder(type="cylinder", center=(round(x, 4), round(y, 4)), radius_m=r, height_m=WALL_HEIGHT_M)
+        for x, y, r in circles
+    )
+    return SceneObstacles(name, tuple(obstacles), registration, extent)
+
+
+def _moved(o: Wall | Cylinder, pose: Pose2D) -> Wall | Cylinder:
+    """`o` from the dataset frame into the world: R(yaw) p + (x, y), as the people are moved."""
+    c, s_ = np.cos(pose.yaw_rad), np.sin(pose.yaw_rad)
+
+    def move(p: tuple[float, float]) -> tuple[float, float]:
+        return (float(c * p[0] - s_ * p[1] + pose.x), float(s_ * p[0] + c * p[1] + pose.y))
+
+    if isinstance(o, Cylinder):
+        return o.model_copy(update={"center": move(o.center)})
+    return o.model_copy(update={"points": tuple(move(p) for p in o.points)})
+
+
+def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> Scenario:
+    """The scenario with its `scene`'s obstacles among its own (moved by people.offset) and `scene`
+    cleared, so that the result (what the episode, its log and its video use) stands on its own; the
+    scenario itself where it names no scene. The goal is checked against the new obstacles as against
+    the file's own (ScenarioError); a missing data directory or original is a DataDirError."""
+    if scenario.scene is None:
+        return scenario
+    name = scenario.scene
+    if data_dir is None:
+        raise DataDirError(
+            f"{scenario_path}: scene {name!r} needs the ETH/UCY data directory (its originals/); "
+            "pass --data-dir DIR or set TWIN_DATA=DIR"
+        )
+    check_data_dir(data_dir)
+    missing = [f for f in _needed(SCENES[name]) if not (data_dir / f).is_file()]
+    if missing:
+        raise DataDirError(f"{scenario_path}: scene {name!r} needs {', '.join(missing)} under {data_dir}")
+    try:
+        loaded = load(name, data_dir.resolve())
+    except (DatasetError, ValueError) as e:
+        raise DataDirError(f"{scenario_path}: scene {name!r}: {e}") from None
+    offset = scenario.people.offset if scenario.people is not None else Pose2D()
+    added = tuple(_moved(o, offset) for o in loaded.obstacles)
+    problems = goal_problems(scenario, added, f"scene {name}")
+    if problems:
+        raise ScenarioError([f"{scenario_path}: goal: {p}" for p in problems])
+    return scenario.model_copy(update={"obstacles": (*scenario.obstacles, *added), "scene": None})
+
+
+def _needed(source: SceneSource) -> list[str]:
+    """The files of the data directory a scene is built from."""
+    files = [source.benchmark, f"{source.originals}/obsmat.txt"]
+    if source.static_outline:
+        files += [f"{source.originals}/static.txt", f"{source.originals}/H.txt"]
+    if source.map_xml:
+        files.append(f"{source.originals}/map.xml")
+    return files
