@@ -90,7 +90,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for width, height in SIZES:
             opts = render.VideoOptions(camera="overview", fps=fps, width=width, height=height)
-            scene = render.SceneRenderer(ep.world, ep.scenario, opts)
+            scene = render.SceneRenderer(ep.world, ep.scenario, opts, ep.people_ids)
             overlays(scene, snaps[:3])  # warm up: GL buffers, font
             times = {"bare": [], "overlays": [], "full": []}
             for _ in range(REPEATS):

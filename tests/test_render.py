@@ -8,6 +8,7 @@ machines); the backend tests run the CLI in child processes with MUJOCO_GL set.
 
 from __future__ import annotations
 
+import colorsys
 import inspect
 import math
 import os
@@ -269,6 +270,43 @@ def test_topdown_video_shows_the_robot_where_its_pose_says(tmp_path: Path, gl_re
         assert np.linalg.norm(obst_c - obstacle_px) <= 3.0, (k, obst_c, obstacle_px)
         assert 120 < robot_n < 450  # about the 0.356 m disc: pi (0.178 * 48)^2 = 230 px
         assert 300 < obst_n < 700  # the 0.25 m obstacle top: 450 px
+
+
+def test_person_colours_follow_the_dataset_id() -> None:
+    from twin import render
+
+    # id 0: hue 0 at saturation 0.55 and value 0.8 -> (0.8, 0.8 (1 - 0.55), the same, 1)
+    np.testing.assert_allclose(render.person_rgba(0), [0.8, 0.36, 0.36, 1.0])
+    # id 1: hue 0.618 (a golden-ratio turn), between blue (2/3) and cyan (1/2): blue leads, red is lowest
+    r, g, b, _ = render.person_rgba(1)
+    assert b == pytest.approx(0.8) and r == pytest.approx(0.36) and 0.36 < g < 0.8
+    hues = [colorsys.rgb_to_hsv(*render.person_rgba(i)[:3])[0] for i in range(1, 8)]
+    assert min(abs(a - b) for i, a in enumerate(hues) for b in hues[i + 1 :]) > 0.05  # neighbours differ
+
+
+def test_the_renderer_colours_each_person_by_id(tmp_path: Path, gl_ready: None) -> None:
+    from twin import render
+
+    crowd = (REPO / "scenarios" / "default.yaml").read_text()
+    crowd = crowd.replace("file: crowds/crossing.txt", f"file: {REPO / 'scenarios/crowds/crossing.txt'}")
+    ep = _episode(write_scenario(tmp_path, crowd))
+    ids = ep.people_ids
+    assert len(ids) >= 2
+    opts = render.VideoOptions(camera="chase", width=160, height=120)
+    scene = render.SceneRenderer(ep.world, ep.scenario, opts, ids)
+    try:
+        for geom, ped_id in zip(ep.world.person_geoms, ids):
+            np.testing.assert_array_equal(
+                scene.model.geom_rgba[geom], render.person_rgba(int(ped_id)).astype(np.float32)
+            )
+        # the simulation's model keeps its own colours: the renderer colours a copy
+        assert not np.array_equal(
+            ep.world.model.geom_rgba[ep.world.person_geoms[0]], scene.model.geom_rgba[ep.world.person_geoms[0]]
+        )
+    finally:
+        scene.close()
+    with pytest.raises(ValueError, match="1 people ids for"):
+        render.SceneRenderer(ep.world, ep.scenario, opts, ids[:1])
 
 
 @pytest.fixture(scope="module")

@@ -24,6 +24,7 @@ The OpenGL backend must be chosen before mujoco is imported (`twin.gl.select_bac
 
 from __future__ import annotations
 
+import colorsys
 import copy
 import math
 from collections.abc import Callable, Iterator
@@ -53,7 +54,8 @@ OVERVIEW_PEOPLE_RANGE_M = 6.0  # people at t = 0 within this distance of the sta
 OVERVIEW_PAD_M = 1.0
 TOPDOWN_HALF_HEIGHT_M = 5.0  # the top-down view shows +-5 m around the robot vertically (more horizontally)
 TOPDOWN_CAMERA_HEIGHT_M = 20.0  # above everything in the scene; orthographic, so it sets no scale
-CHASE_DISTANCE_M, CHASE_ELEVATION_DEG, CHASE_AHEAD_M, CHASE_LOOKAT_Z_M = 3.2, -28.0, 1.0, 0.35
+CHASE_DISTANCE_M, CHASE_ELEVATION_DEG, CHASE_AHEAD_M, CHASE_LOOKAT_Z_M = 7.5, -52.0, 1.5, 0.0
+GOLDEN_TURN = (math.sqrt(5.0) - 1.0) / 2.0  # hue step between consecutive ids (person_rgba)
 
 # Overlay budgets. Software GL pays per geom (a draw call each; capsules most), so polylines are
 # decimated and the scan thinned (benchmarks/render.py measures what overlays cost).
@@ -91,6 +93,13 @@ class VideoOptions:
                 )
         if not 0 <= self.crf <= 51:
             raise ValueError(f"crf must be in [0, 51], got {self.crf}")
+
+
+def person_rgba(ped_id: int) -> np.ndarray:
+    """A person's colour from their dataset id: hues a golden-ratio turn apart (neighbouring ids look
+    different), muted so that the overlays stay readable. E.g. id 0: hue 0, (0.8, 0.36, 0.36, 1)."""
+    r, g, b = colorsys.hsv_to_rgb((ped_id * GOLDEN_TURN) % 1.0, 0.55, 0.8)
+    return np.array([r, g, b, 1.0])
 
 
 def even_size(width: int, height: int) -> tuple[int, int]:
@@ -313,10 +322,16 @@ class _Stats:
 class SceneRenderer:
     """Draws Snapshots of one world: a private model copy and MjData, `mujoco.Renderer`, overlays, caption."""
 
-    def __init__(self, world: World, scenario: Scenario, options: VideoOptions) -> None:
+    def __init__(self, world: World, scenario: Scenario, options: VideoOptions, people_ids: np.ndarray) -> None:
         # A copy: the offscreen buffer size lives in the model, and nothing here may touch the
         # simulation's model or data.
         model = copy.copy(world.model)
+        # each person in a colour of their own, the same for a dataset id in every video
+        ids = np.asarray(people_ids, dtype=np.int64)
+        if len(ids) != len(world.person_geoms):
+            raise ValueError(f"{len(ids)} people ids for {len(world.person_geoms)} people in the world")
+        for geom, ped_id in zip(world.person_geoms, ids):
+            model.geom_rgba[geom] = person_rgba(int(ped_id))
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, options.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, options.height)
         if options.camera == "topdown":
@@ -655,7 +670,7 @@ class LiveVideo:
     def __init__(self, episode: Episode, path: Path, options: VideoOptions) -> None:
         self._lidar_every = episode.scenario.lidar_every
         self._hits: np.ndarray | None = None
-        renderer = SceneRenderer(episode.world, episode.scenario, options)
+        renderer = SceneRenderer(episode.world, episode.scenario, options, episode.people_ids)
         try:
             writer = VideoWriter(path, options.width, options.height, options.fps, options.crf, options.preset)
         except BaseException:
@@ -775,7 +790,7 @@ def render_log(
 
     scenario = log.scenario()
     world = world_mod.build(scenario, len(log.people_ids))
-    renderer = SceneRenderer(world, scenario, options)
+    renderer = SceneRenderer(world, scenario, options, log.people_ids)
     try:
         writer = VideoWriter(path, options.width, options.height, options.fps, options.crf, options.preset)
     except BaseException:
