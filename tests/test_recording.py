@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from mcap.exceptions import EndOfFile
 from mcap.opcode import Opcode
 from mcap.reader import NonSeekingReader, make_reader
@@ -32,7 +33,7 @@ from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap_ros2.decoder import DecoderFactory
 
 from tests.helpers import REPO, write_people, write_scenario
-from twin import logread, outputs, recording, ros_msgs, scenario
+from twin import logread, outputs, recording, ros_msgs, scenario, staticmap
 from twin.episode import Episode, StepView
 
 DT_S, T_S, LIDAR_HZ = 0.05, 2.0, 10.0
@@ -170,7 +171,7 @@ def test_every_message_decodes_and_counts_match_the_rates(run: Run) -> None:
     for topic in ("/tf", "/odom", "/cmd_vel", "/metrics", "/people", "/plan", "/plan/samples"):
         assert counts[topic] == N_STEPS, topic  # control rate
     assert counts["/scan"] == N_SCANS  # lidar rate: every second control step
-    assert counts["/goal"] == 1 and counts["/metrics/summary"] == 1
+    assert counts["/goal"] == 1 and counts["/map"] == 1 and counts["/metrics/summary"] == 1
     assert "/predictions" not in counts  # DWA predicts nobody
     with open(run.log, "rb") as f:
         summary = make_reader(f).get_summary()
@@ -190,7 +191,29 @@ def test_every_payload_is_what_mcap_ros2_encodes(run: Run) -> None:
         for schema, _, m, decoded in reader.iter_decoded_messages(log_time_order=False):
             assert encoders[schema.name](decoded) == bytes(m.data), schema.name
             checked.add(schema.name)
-    assert len(checked) == len(schemas) == 8  # tf, odom, scan, markers, cmd_vel, goal, path, diagnostics
+    assert len(checked) == len(schemas) == 9  # tf, odom, scan, markers, cmd_vel, goal, map, path, diagnostics
+
+
+def test_the_map_is_the_static_map_on_a_latched_channel(run: Run) -> None:
+    grid = staticmap.from_scenario(run.episode.scenario)  # what every observation carries (built the same way)
+    maps = [msg for topic, _, _, _, msg in _decoded(run.log) if topic == "/map"]
+    assert len(maps) == 1 and grid is not None
+    m = maps[0]
+    rows, cols = grid.occupied.shape
+    assert (m.info.width, m.info.height) == (cols, rows) and m.header.frame_id == "world"
+    assert m.info.resolution == pytest.approx(grid.resolution_m)
+    assert (m.info.origin.position.x, m.info.origin.position.y) == tuple(grid.origin_xy)
+    data = np.array(m.data, dtype=np.int8).reshape(rows, cols)
+    np.testing.assert_array_equal(data == 100, grid.occupied)
+    assert set(np.unique(data)) == {0, 100}
+    # the cylinder of radius 0.1 at (-0.45, 0): the cell under its centre is occupied, one 0.3 m away free
+    cell = np.floor((np.array([[-0.45, 0.0], [-0.15, 0.0]]) - grid.origin_xy) / grid.resolution_m).astype(int)
+    assert data[cell[0, 1], cell[0, 0]] == 100 and data[cell[1, 1], cell[1, 0]] == 0
+    with open(run.log, "rb") as f:
+        channels = {c.topic: c for c in make_reader(f).get_summary().channels.values()}
+    qos = yaml.safe_load(channels["/map"].metadata["offered_qos_profiles"])
+    assert qos[0]["durability"] == 1 and qos[0]["reliability"] == 1 and qos[0]["depth"] == 1  # transient local
+    assert "offered_qos_profiles" not in channels["/scan"].metadata
 
 
 def test_times_are_simulation_time_and_strictly_increase(run: Run) -> None:

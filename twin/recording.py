@@ -19,6 +19,10 @@ Topics (frames: `world` fixed, `base_link` the robot's base, `laser` the lidar's
   CYLINDER per person on stage (ns `people`, id = dataset id), DELETE for people who left
 - /cmd_vel (geometry_msgs/msg/Twist), every control step: the command applied after limits
 - /goal (geometry_msgs/msg/PoseStamped), once, at t = 0
+- /map (nav_msgs/msg/OccupancyGrid), once, at t = 0, when the scenario has obstacles: the static map
+  the planner gets (`twin.staticmap`: 0.05 m cells, 100 occupied, 0 free, origin its lower-left
+  corner), on a latched channel (QoS in the channel's `offered_qos_profiles`: transient local, reliable,
+  depth 1), as Nav2's map_server publishes it
 - /plan (nav_msgs/msg/Path), steps where the planner returned a plan (an empty Path once when it stops)
 - /plan/samples (visualization_msgs/msg/MarkerArray), steps with samples: DELETEALL + up to
   `max_samples` LINE_STRIPs (ns `samples`)
@@ -78,6 +82,7 @@ TOPIC_TYPES: dict[str, str] = {
     "/people": "visualization_msgs/MarkerArray",
     "/cmd_vel": "geometry_msgs/Twist",
     "/goal": "geometry_msgs/PoseStamped",
+    "/map": "nav_msgs/OccupancyGrid",
     "/plan": "nav_msgs/Path",
     "/plan/samples": "visualization_msgs/MarkerArray",
     "/predictions": "visualization_msgs/MarkerArray",
@@ -87,6 +92,18 @@ TOPIC_TYPES: dict[str, str] = {
     "/metrics": "diagnostic_msgs/DiagnosticArray",
     "/metrics/summary": "diagnostic_msgs/DiagnosticArray",
 }
+
+# rosbag2's per-channel QoS record (the MCAP "ros2" profile's `offered_qos_profiles`, YAML as rosbag2
+# writes it, rmw enums as integers): /map is latched, reliable and transient local with depth 1, so that
+# `ros2 bag play` republishes it as map_server does and a late subscriber (RViz, Nav2) still gets it
+_INFINITE = "\n    sec: 9223372036\n    nsec: 854775807"
+_LATCHED_QOS = (
+    "- history: 1\n  depth: 1\n  reliability: 1\n  durability: 1\n"
+    f"  deadline:{_INFINITE}\n  lifespan:{_INFINITE}\n  liveliness: 1\n"
+    f"  liveliness_lease_duration:{_INFINITE}\n  avoid_ros_namespace_conventions: false"
+)
+CHANNEL_METADATA: dict[str, dict[str, str]] = {"/map": {"offered_qos_profiles": _LATCHED_QOS}}
+MAP_OCCUPIED, MAP_FREE = 100, 0  # OccupancyGrid cell values (-1 would be unknown; the static map knows every cell)
 
 # Marker colours (r, g, b, a)
 _PERSON_TRACKED = {"r": 0.25, "g": 0.45, "b": 0.75, "a": 0.8}
@@ -166,6 +183,25 @@ def _points(xy: np.ndarray, z: float) -> np.ndarray:
     """(N, 3) geometry_msgs/Point rows (x, y, z), the form `twin.cdr` writes at once."""
     xy = np.asarray(xy, dtype=float)[:, :2]
     return np.column_stack([xy, np.full(len(xy), float(z))])
+
+
+def _occupancy_grid(grid: papi.OccupancyGrid, t_ns: int) -> dict[str, Any]:
+    """nav_msgs/OccupancyGrid of the static map: row-major from cell (0, 0) at the origin, rows along +y,
+    as `planner.api.OccupancyGrid` stores it; 100 occupied, 0 free."""
+    occupied = np.asarray(grid.occupied, dtype=bool)
+    rows, cols = occupied.shape
+    origin = np.asarray(grid.origin_xy, dtype=float)
+    return {
+        "header": _header(t_ns, WORLD_FRAME),
+        "info": {
+            "map_load_time": _stamp(t_ns),
+            "resolution": float(grid.resolution_m),
+            "width": int(cols),
+            "height": int(rows),
+            "origin": {"position": {"x": float(origin[0]), "y": float(origin[1]), "z": 0.0}},
+        },
+        "data": np.where(occupied, MAP_OCCUPIED, MAP_FREE).astype(np.int8).ravel(),
+    }
 
 
 def _json(value: Any) -> str:
@@ -354,7 +390,9 @@ class Recorder:
             self._schemas[type_name] = (schema_id, cdr.encoder(type_name))
         schema_id, encode = self._schemas[type_name]
         if topic not in self._channels:
-            self._channels[topic] = self._writer.register_channel(topic, MessageEncoding.CDR, schema_id)
+            self._channels[topic] = self._writer.register_channel(
+                topic, MessageEncoding.CDR, schema_id, CHANNEL_METADATA.get(topic, {})
+            )
             self._sequence[topic] = 0
         self._writer.add_message(
             self._channels[topic],
@@ -381,6 +419,8 @@ class Recorder:
                     "pose": {"position": {"x": float(self._goal[0]), "y": float(self._goal[1]), "z": 0.0}},
                 },
             )
+            if obs.static_map is not None:
+                self._write("/map", t, _occupancy_grid(obs.static_map, t))
         self._write(
             "/tf",
             t,
