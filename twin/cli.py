@@ -88,6 +88,17 @@ def main(argv: list[str] | None = None) -> int:
     fetch_p.add_argument("--no-progress", action="store_true", help="no progress bar")
     sub.add_parser("planners", help="list the registered planners")
 
+    map_p = sub.add_parser("map", help="occupancy maps in the ROS map_server format")
+    map_sub = map_p.add_subparsers(dest="map_command", required=True)
+    export_p = map_sub.add_parser(
+        "export", help="write a scenario's static world as map.yaml + map.pgm, as Nav2's map_server loads it"
+    )
+    export_p.add_argument("scenario", type=Path)
+    export_p.add_argument("-o", "--output", type=Path, required=True, help="the map's YAML (the PGM goes beside it)")
+    export_p.add_argument(
+        "--data-dir", type=Path, default=None, help="ETH/UCY data directory for a scene (default: $TWIN_DATA)"
+    )
+
     regress_p = sub.add_parser("regress", help="run the physics regression suite against its golden results")
     regress_p.add_argument("suite", type=Path, nargs="?", default=REPO / "scenarios" / "regression")
     regress_p.add_argument(
@@ -210,6 +221,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         return EXIT_OK
     if args.command == "check":
         return _check(args.scenarios, scenario_mod.data_dir_of(args.data_dir))
+    if args.command == "map":
+        return _map_export(args)
     if args.command == "render":
         return _render(args)
     if args.command == "regress":
@@ -217,6 +230,34 @@ def _dispatch(args: argparse.Namespace) -> int:
 
         return regress.run_suite(args.suite, args.golden_dir, scenario_mod.data_dir_of(args.data_dir), args.bless, REPO)
     return _run(args)
+
+
+def _map_export(args: argparse.Namespace) -> int:
+    """`twin map export`: the scenario's static map (its obstacles, maps and scene resolved) as map_server files."""
+    from twin import rosmap, scenes, staticmap
+
+    try:
+        sc, resolved = scenario_mod.load(args.scenario)
+        sc = scenes.resolve(sc, resolved, scenario_mod.data_dir_of(args.data_dir))
+        grid = staticmap.from_scenario(sc)
+        if grid is None:
+            print(f"{args.scenario}: no obstacles, so no map to export", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        out = Path(args.output)
+        if out.suffix.lower() not in (".yaml", ".yml"):
+            print(f"{out}: the map's file is YAML (map.yaml); its image is written beside it", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        _check_out_dir(out.parent if str(out.parent) else Path("."), "-o", [out.name, out.with_suffix(".pgm").name])
+        yaml_path, image = rosmap.write(out, grid)
+    except (scenario_mod.ScenarioError, scenario_mod.DataDirError, OutputPathError) as e:
+        print(e, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except scenario_mod.FieldError as e:
+        print(f"{scenario_mod.locate(resolved, e.field)}: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    rows, cols = grid.occupied.shape
+    print(f"wrote {yaml_path} and {image}: {cols} x {rows} cells of {grid.resolution_m:g} m")
+    return EXIT_OK
 
 
 def _check(paths: list[Path], data_dir: Path | None) -> int:
@@ -238,7 +279,7 @@ def _check(paths: list[Path], data_dir: Path | None) -> int:
             if needs_data and data_dir is None:
                 unchecked = " and ".join(needs_data)
                 note = f" ({unchecked} not checked: no data directory; pass --data-dir DIR or set TWIN_DATA)"
-                staticmap.from_scenario(sc)
+                staticmap.from_scenario(scenes.resolve(sc.model_copy(update={"scene": None}), resolved, None))
             else:
                 sc = scenes.resolve(sc, resolved, data_dir)
                 staticmap.from_scenario(sc)

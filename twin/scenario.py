@@ -245,8 +245,17 @@ class Wall(_Model):
         return self
 
 
-Obstacle = Annotated[Box | Cylinder | Wall, Field(discriminator="type")]
-_OBSTACLE_TAGS = ("box", "cylinder", "wall")
+class MapFile(_Model):
+    """An occupancy map in the ROS map_server format (`twin.rosmap`): its occupied cells become boxes
+    when the episode is built (`twin.scenes.resolve`)."""
+
+    type: Literal["map"]
+    file: str = Field(description="the map's YAML (image, resolution, origin, ...), relative to this scenario file")
+    height_m: float = Field(1.0, gt=0)
+
+
+Obstacle = Annotated[Box | Cylinder | Wall | MapFile, Field(discriminator="type")]
+_OBSTACLE_TAGS = ("box", "cylinder", "wall", "map")
 
 
 class Lidar(_Model):
@@ -462,6 +471,8 @@ def goal_problems(sc: Scenario, obstacles: tuple[Obstacle, ...], source: str) ->
     in (or that close outside) one is out of reach once no point within the tolerance is clear."""
     goal, clear, problems = sc.goal, chassis_radius_m(), []
     for i, o in enumerate(obstacles):
+        if isinstance(o, MapFile):  # its cells are checked as boxes once the map is read (twin.scenes)
+            continue
         depth = _depth(o, goal.x, goal.y)
         if depth + clear > goal.tolerance_m:
             where = f"{depth:.3g} m inside its edge" if depth >= 0 else f"{-depth:.3g} m from its edge"
@@ -523,7 +534,7 @@ def _describe(doc: yamlsrc.Located, err: dict[str, Any], overrides: dict | None 
     elif kind == "missing":
         message = "required field is missing"
     elif kind == "union_tag_invalid" or kind == "union_tag_not_found":
-        message = "obstacle 'type' must be one of box, cylinder, wall"
+        message = "obstacle 'type' must be one of box, cylinder, wall, map"
     elif file_loc == ("version",):
         message = (
             f"must be {SCHEMA_VERSION}, written as an integer (the schema version of this file), got {err['input']!r}"

@@ -38,11 +38,24 @@ import functools
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from planner.tracks import DatasetError, TrackSet, read_tracks
-from twin.scenario import Cylinder, DataDirError, Pose2D, Scenario, ScenarioError, Wall, check_data_dir, goal_problems
+from twin import rosmap
+from twin.scenario import (
+    Box,
+    Cylinder,
+    DataDirError,
+    MapFile,
+    Pose2D,
+    Scenario,
+    ScenarioError,
+    Wall,
+    check_data_dir,
+    goal_problems,
+)
 
 WALL_THICKNESS_M = 0.2
 WALL_HEIGHT_M = 1.0
@@ -234,12 +247,38 @@ def _moved(o: Wall | Cylinder, pose: Pose2D) -> Wall | Cylinder:
 
 
 def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> Scenario:
-    """The scenario with its `scene`'s obstacles among its own (moved by people.offset) and `scene`
-    cleared, so that the result (what the episode, its log and its video use) stands on its own; the
-    scenario itself where it names no scene. The goal is checked against the new obstacles as against
-    the file's own (ScenarioError); a missing data directory or original is a DataDirError."""
-    if scenario.scene is None:
+    """The scenario with the obstacles that files describe among its own, ready to build: each
+    `{type: map}` entry replaced by its occupied cells as boxes (`twin.rosmap`, the file relative to
+    the scenario), and the `scene`'s obstacles (moved by people.offset) appended with `scene`
+    cleared, so that the result (what the episode, its log and its video use) stands on its own.
+    The goal is checked against the new obstacles as against the file's own (ScenarioError, as is a
+    bad map file); a missing data directory or original is a DataDirError."""
+    if scenario.scene is None and not any(isinstance(o, MapFile) for o in scenario.obstacles):
         return scenario
+    obstacles: list[Any] = []
+    problems: list[str] = []  # the goal against what each file adds
+    for i, o in enumerate(scenario.obstacles):
+        if not isinstance(o, MapFile):
+            obstacles.append(o)
+            continue
+        try:
+            cells = rosmap.boxes(rosmap.read(scenario_path.parent / o.file))
+        except rosmap.MapError as e:
+            raise ScenarioError([f"{scenario_path}: obstacles.{i}.file: {e}"]) from None
+        boxes = tuple(Box(type="box", center=c, size=size, yaw_rad=yaw, height_m=o.height_m) for c, size, yaw in cells)
+        obstacles.extend(boxes)
+        problems += goal_problems(scenario, boxes, f"obstacles.{i} (map {o.file}), box")
+    if scenario.scene is not None:
+        added = _scene_obstacles(scenario, scenario_path, data_dir)
+        obstacles.extend(added)
+        problems += goal_problems(scenario, added, f"scene {scenario.scene}")
+    if problems:
+        raise ScenarioError([f"{scenario_path}: goal: {p}" for p in problems])
+    return scenario.model_copy(update={"obstacles": tuple(obstacles), "scene": None})
+
+
+def _scene_obstacles(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> tuple[Wall | Cylinder, ...]:
+    """The scenario's `scene` obstacles in the world (people.offset applied), read from `data_dir`."""
     name = scenario.scene
     if data_dir is None:
         raise DataDirError(
@@ -255,11 +294,7 @@ def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> S
     except (DatasetError, ValueError) as e:
         raise DataDirError(f"{scenario_path}: scene {name!r}: {e}") from None
     offset = scenario.people.offset if scenario.people is not None else Pose2D()
-    added = tuple(_moved(o, offset) for o in loaded.obstacles)
-    problems = goal_problems(scenario, added, f"scene {name}")
-    if problems:
-        raise ScenarioError([f"{scenario_path}: goal: {p}" for p in problems])
-    return scenario.model_copy(update={"obstacles": (*scenario.obstacles, *added), "scene": None})
+    return tuple(_moved(o, offset) for o in loaded.obstacles)
 
 
 def _needed(source: SceneSource) -> list[str]:
