@@ -107,7 +107,8 @@ def main() -> None:
     angles = 2 * np.pi * np.arange(800) / 800
     vec = np.stack([np.cos(angles), np.sin(angles), np.zeros(800)], axis=1).ravel()
     where = places(occ)
-    # the two representations should see the same walls: ranges agree to within about a cell
+    # the same walls in both, but not the same shape: a height field's samples are vertices, so its walls
+    # are ramps a cell wide at the foot, and the ranges differ by a few cells (median_range_difference_m)
     agree = []
     for p in where:
         a, b = scan(box_model, datas["boxes"], p, vec), scan(hf_model, datas["hfield"], p, vec)

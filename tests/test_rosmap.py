@@ -132,7 +132,7 @@ def test_bad_maps_are_named_by_file_line_and_field(tmp_path):
     text = path.read_text().replace("resolution: 0.5", "resolution: -0.5")
     path.write_text(text)
     line = next(i for i, t in enumerate(text.splitlines(), 1) if t.startswith("resolution"))
-    with pytest.raises(rosmap.MapError, match=rf"m.yaml:{line}:\d+: resolution: -0.5 must be > 0"):
+    with pytest.raises(rosmap.MapError, match=rf"m.yaml:{line}:\d+: resolution: -0.5 must be at least 0.001"):
         rosmap.read(path)
     path.write_text(text.replace("resolution: -0.5", "resolution: 0.5").replace("image: m.pgm", "image: gone.pgm"))
     with pytest.raises(rosmap.MapError, match=r"m.yaml:\d+:\d+: image: .*gone.pgm not found"):
@@ -156,3 +156,22 @@ def test_export_errors(tmp_path):
     assert r.returncode == 2 and "no obstacles" in r.stderr and not (tmp_path / "m.yaml").exists()
     r = _twin("map", "export", str(write_scenario(tmp_path, WORLD)), "-o", str(tmp_path / "m.png"))
     assert r.returncode == 2 and "YAML" in r.stderr
+
+
+def test_maps_too_large_too_fine_or_too_deep_are_refused_before_decoding(tmp_path):
+    path = _map(tmp_path, np.zeros((2, 2)))
+    # a header claiming 5000 x 5000 pixels (25 million, over the cap) with no pixel data behind it
+    (tmp_path / "m.pgm").write_bytes(b"P5\n5000 5000\n255\n")
+    with pytest.raises(rosmap.MapError, match=r"image: .*5000 x 5000 pixels, more than 16000000"):
+        rosmap.read(path)
+    # 16 bits per pixel (maxval 65535): refused, not silently cut to 8 bits
+    (tmp_path / "m.pgm").write_bytes(b"P5\n2 1\n65535\n" + np.array([10000, 60000], ">u2").tobytes())
+    with pytest.raises(rosmap.MapError, match="pixel mode .*8 bits per channel"):
+        rosmap.read(path)
+    _pgm(tmp_path / "m.pgm", np.zeros((2, 2)))
+    path.write_text(path.read_text().replace("resolution: 0.5", "resolution: 1.0e-07"))
+    with pytest.raises(rosmap.MapError, match="resolution: 1e-07 must be at least 0.001"):
+        rosmap.read(path)
+    # negate as map_server also takes it, a boolean
+    path.write_text(path.read_text().replace("resolution: 1.0e-07", "resolution: 0.5") + "negate: true\n")
+    assert not rosmap.read(path).occupied.any()  # black is free when negated

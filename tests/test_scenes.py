@@ -192,3 +192,44 @@ def test_pose2d_is_what_scenes_move_by():
         pytest.approx(-1.0),
         pytest.approx(0.0, abs=1e-12),
     )
+
+
+def test_a_scene_needs_its_own_recordings_people(tmp_path):
+    people = {"dataset": "hotel/test/biwi_hotel.txt"}
+    sc, path = _scene_scenario(tmp_path, people=people)
+    with pytest.raises(scenario.ScenarioError, match=r"scene 'eth': its obstacles are in the frame of biwi_eth.txt"):
+        scenes.resolve(sc, path, require_data_dir())
+
+
+def test_check_without_data_still_checks_a_people_file_of_ones_own(tmp_path, capsys, monkeypatch):
+    from twin import cli
+
+    monkeypatch.delenv("TWIN_DATA", raising=False)
+    (tmp_path / "crowd.txt").write_text("0 1 5.0 3.0\n10 1 5.5 3.0\n")
+    sc_text = {"people": {"file": "crowd.txt", "start_s": 1000.0}}
+    _, path = _scene_scenario(tmp_path, **sc_text)
+    assert cli.main(["check", str(path)]) == 2  # start_s past the end of the file, scene or not
+    assert "start_s" in capsys.readouterr().err
+
+
+def test_the_run_writes_what_ran_with_the_scenes_walls(tmp_path):
+    from twin import cli
+
+    data = require_data_dir()
+    _, path = _scene_scenario(tmp_path)
+    assert (
+        cli.main(
+            ["run", str(path), "--no-progress", "--no-log", "--out", str(tmp_path / "out"), "--data-dir", str(data)]
+        )
+        == 0
+    )
+    import yaml
+
+    ran = yaml.safe_load((tmp_path / "out" / "scenario.resolved.yaml").read_text())
+    assert ran["scene"] is None and len(ran["obstacles"]) == len(scenes.load("eth", data).obstacles)
+    # as a scenario (less its provenance keys) it runs without the data directory: the walls are in it
+    (tmp_path / "again.yaml").write_text(
+        yaml.safe_dump({k: v for k, v in ran.items() if k not in ("source", "sha256")})
+    )
+    again, again_path = scenario.load(tmp_path / "again.yaml")
+    assert scenes.resolve(again, again_path, None) is again

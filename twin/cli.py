@@ -279,7 +279,10 @@ def _check(paths: list[Path], data_dir: Path | None) -> int:
             if needs_data and data_dir is None:
                 unchecked = " and ".join(needs_data)
                 note = f" ({unchecked} not checked: no data directory; pass --data-dir DIR or set TWIN_DATA)"
-                staticmap.from_scenario(scenes.resolve(sc.model_copy(update={"scene": None}), resolved, None))
+                sc = scenes.resolve(sc.model_copy(update={"scene": None}), resolved, None)
+                staticmap.from_scenario(sc)
+                if sc.people is not None and sc.people.dataset is None:  # a file of one's own: checked all the same
+                    people.replay_of(sc, resolved, None)
             else:
                 sc = scenes.resolve(sc, resolved, data_dir)
                 staticmap.from_scenario(sc)
@@ -381,8 +384,10 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{video.path} holds the video so far", file=sys.stderr)
         return e.exit_status
     outputs.write_json(out / "metrics.json", result.metrics)
+    # what ran: defaults filled in, and a scene's or map's obstacles among the file's own (as the log holds it)
+    ran = ep.scenario
     outputs.write_yaml(
-        out / "scenario.resolved.yaml", {"source": str(path), "sha256": sc.sha256(), **sc.model_dump(mode="json")}
+        out / "scenario.resolved.yaml", {"source": str(path), "sha256": ran.sha256(), **ran.model_dump(mode="json")}
     )
     _print_table(sc, result)
     print(

@@ -93,8 +93,9 @@ TOPIC_TYPES: dict[str, str] = {
     "/metrics/summary": "diagnostic_msgs/DiagnosticArray",
 }
 
-# rosbag2's per-channel QoS record (the MCAP "ros2" profile's `offered_qos_profiles`, YAML as rosbag2
-# writes it, rmw enums as integers): /map is latched, reliable and transient local with depth 1, so that
+# rosbag2's per-channel QoS record (the MCAP "ros2" profile's `offered_qos_profiles`), YAML as Humble's
+# and Iron's rosbag2 write it, rmw enums as integers (newer releases write policy names; not checked
+# against a real rosbag2 here): /map is latched, reliable and transient local with depth 1, so that
 # `ros2 bag play` republishes it as map_server does and a late subscriber (RViz, Nav2) still gets it
 _INFINITE = "\n    sec: 9223372036\n    nsec: 854775807"
 _LATCHED_QOS = (

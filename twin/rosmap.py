@@ -10,8 +10,10 @@ A map is a YAML file beside an image (PGM or PNG):
     free_thresh: 0.25
 
 and is read as map_server's "trinary" mode reads it: a pixel's occupancy is p = (255 - v) / 255 for
-grey value v (p = v / 255 with `negate: 1`; colour images averaged over their channels, alpha
-ignored); above `occupied_thresh` it is occupied, below `free_thresh` free, else unknown. Image row 0
+grey value v (p = v / 255 with `negate: 1`; colour images averaged over their channels; alpha is
+dropped, where map_server would average it in: save maps without it; 8 bits per channel, as
+map_saver writes them); above `occupied_thresh` it is occupied, below `free_thresh` free, else unknown
+(missing thresholds default to map_saver's 0.65 and 0.25, which map_server itself requires). Image row 0
 is the map's top (the largest y). Only occupied cells become obstacles; unknown ones are free space
 for the physics, as a robot would find them.
 
@@ -20,10 +22,11 @@ the origin's yaw): runs of cells along each row, and runs of rows with the same 
 box. A scenario obstacle `{type: map, file, height_m}` becomes those boxes (`twin.scenes.resolve`),
 each 1 micrometre short of its cells on every side, so that the static map's rasteriser (a cell is
 occupied when the obstacle grown by half a cell covers its centre) gives back exactly the map's
-cells: `twin map export` of such a scenario round-trips cell for cell.
+cells where they lie on its grid (0.05 m cells, origin on that grid, no yaw): a `twin map export`
+imported again gives back every cell.
 
 `write` is the other way: a scenario's static map (`twin.staticmap`) as map.yaml + map.pgm, occupied
-0 (black), free 254, with Nav2's default thresholds, both files written atomically.
+0 (black), free 254, with map_saver's thresholds, both files written atomically.
 """
 
 from __future__ import annotations
@@ -40,8 +43,10 @@ from twin import yamlsrc
 from twin.outputs import write_bytes, write_yaml
 
 SHRINK_M = 1e-6  # boxes stop this short of their cells' edges (see the module docstring)
+MIN_RESOLUTION_M = 1e-3  # well above 2 * SHRINK_M, and far finer than any floor plan
 MAX_BOXES = 20_000  # each is a MuJoCo geom the lidar's rays test
-OCCUPIED_THRESH, FREE_THRESH = 0.65, 0.25  # Nav2's map_server defaults
+MAX_PIXELS = 16_000_000  # 200 m x 200 m at 0.05 m; the static map holds at most 4 million cells anyway
+OCCUPIED_THRESH, FREE_THRESH = 0.65, 0.25  # map_saver's (map_server requires both in the file)
 OCCUPIED_VALUE, FREE_VALUE = 0, 254  # map_saver's grey values
 
 
@@ -92,8 +97,10 @@ def read(path: Path) -> RosMap:
         return float(v)
 
     resolution = number("resolution")
-    if resolution <= 0:
-        raise _field_error(doc, "resolution", f"{resolution:g} must be > 0 (metres per pixel)")
+    if resolution < MIN_RESOLUTION_M:
+        raise _field_error(
+            doc, "resolution", f"{resolution:g} must be at least {MIN_RESOLUTION_M:g} (metres per pixel)"
+        )
     origin = value["origin"]
     if not (isinstance(origin, tuple) and len(origin) == 3 and all(isinstance(v, (int, float)) for v in origin)):
         raise _field_error(doc, "origin", f"{origin!r} must be [x, y, yaw]")
@@ -101,8 +108,8 @@ def read(path: Path) -> RosMap:
     if not 0 <= free_thresh <= occupied_thresh <= 1:
         raise _field_error(doc, "free_thresh", "need 0 <= free_thresh <= occupied_thresh <= 1")
     negate = value.get("negate", 0)
-    if negate not in (0, 1) or isinstance(negate, bool):
-        raise _field_error(doc, "negate", f"{negate!r} must be 0 or 1")
+    if negate not in (0, 1):  # map_server takes 0/1 and true/false
+        raise _field_error(doc, "negate", f"{negate!r} must be 0 or 1 (or false / true)")
     mode = value.get("mode", "trinary")
     if mode != "trinary":
         raise _field_error(doc, "mode", f"{mode!r}: only map_server's default, trinary, is read")
@@ -111,12 +118,21 @@ def read(path: Path) -> RosMap:
     image = (path.parent / value["image"]).resolve()
     try:
         with Image.open(image) as im:
-            pixels = np.asarray(im.convert("RGBA" if im.mode in ("RGBA", "LA", "P") else "RGB"), dtype=float)
+            # the size is in the header: refuse a map too large before decoding it
+            if im.width * im.height > MAX_PIXELS:
+                raise _field_error(
+                    doc,
+                    "image",
+                    f"{image} is {im.width} x {im.height} pixels, more than {MAX_PIXELS} (use a coarser map)",
+                )
+            if im.mode not in ("1", "L", "LA", "P", "RGB", "RGBA"):
+                raise _field_error(doc, "image", f"{image} has pixel mode {im.mode}; save it with 8 bits per channel")
+            pixels = np.asarray(im.convert("RGB"), dtype=np.uint16)  # alpha dropped (see the module docstring)
     except FileNotFoundError:
         raise _field_error(doc, "image", f"{image} not found") from None
-    except (UnidentifiedImageError, OSError) as e:
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
         raise _field_error(doc, "image", f"{image} is not an image PIL can read ({e})") from None
-    grey = pixels[..., :3].mean(axis=-1)
+    grey = pixels.sum(axis=-1) / 3.0
     p = grey / 255.0 if negate else (255.0 - grey) / 255.0
     occupied = (p > occupied_thresh)[::-1]  # image row 0 is the top; rows run along +y here
     return RosMap(np.ascontiguousarray(occupied), resolution, (float(origin[0]), float(origin[1])), float(origin[2]))

@@ -484,6 +484,13 @@ def goal_problems(sc: Scenario, obstacles: tuple[Obstacle, ...], source: str) ->
     return problems
 
 
+def require_resolved(sc: Scenario, what: str) -> None:
+    """ValueError where `sc` still names obstacles in files (`scene`, `{type: map}`): `what` is built
+    only from a scenario that `twin.scenes.resolve` has turned into plain obstacles."""
+    if sc.scene is not None or any(isinstance(o, MapFile) for o in sc.obstacles):
+        raise ValueError(f"{what} needs the scene and maps resolved first (twin.scenes.resolve)")
+
+
 @functools.cache
 def chassis_radius_m() -> float:
     """The radius of the robot's chassis collision cylinder (m), read from the robot file itself (no

@@ -24,7 +24,7 @@ in a frame of its own, 7.5 mm RMS. `Registration` carries the residuals.
 
 Pixels. ETH's and UCY's H.txt take a pixel as (row, col); zara's static.txt lists (col, row).
 
-Map.xml segments outside the recording (both ends more than `EXTENT_MARGIN_M` beyond the tracks'
+Map.xml segments outside the recording (an end more than `EXTENT_MARGIN_M` beyond the tracks'
 bounding box) are dropped: zara01's map.xml also holds zara02's shop front, which lands off its image.
 
 Every obstacle is a wall `WALL_THICKNESS_M` thick (ETH's map draws its walls about 0.22 m wide) or,
@@ -43,11 +43,12 @@ from typing import Any
 import numpy as np
 
 from planner.tracks import DatasetError, TrackSet, read_tracks
-from twin import rosmap
+from twin import rosmap, staticmap
 from twin.scenario import (
     Box,
     Cylinder,
     DataDirError,
+    FieldError,
     MapFile,
     Pose2D,
     Scenario,
@@ -55,12 +56,14 @@ from twin.scenario import (
     Wall,
     check_data_dir,
     goal_problems,
+    locate,
 )
 
 WALL_THICKNESS_M = 0.2
 WALL_HEIGHT_M = 1.0
 EXTENT_MARGIN_M = 2.0
 OFFSETS = range(-10, 11)  # obsmat frame - benchmark frame, searched
+MAX_RMS_M = 0.02  # a fit worse than this is another copy of the data (the shipped ones: 0.1-7.5 mm)
 
 
 @dataclass(frozen=True)
@@ -141,6 +144,11 @@ def register(bench: TrackSet, obsmat: TrackSet) -> Registration:
             best = Registration(matrix, offset, frame_offset, len(src), rms, float(residual.max()))
     if best is None:
         raise ValueError(f"{bench.path} and {obsmat.path} share no people to register them by")
+    if best.rms_m > MAX_RMS_M:
+        raise ValueError(
+            f"{obsmat.path} registers onto {bench.path} with {best.rms_m * 100:.1f} cm RMS at best, more than "
+            f"{MAX_RMS_M * 100:g} cm: not the copy these obstacles were checked against (SOURCE.md lists it)"
+        )
     return best
 
 
@@ -214,10 +222,11 @@ def load(name: str, data_dir: Path) -> SceneObstacles:
         lines, round_ones = _map_xml(folder / "map.xml")
         segments = [registration.apply(s) for s in lines]
         outlines.extend(_polylines([s for s in segments if within(s)]))
+        scale = float(np.sqrt(abs(np.linalg.det(registration.matrix))))  # the frames' mean scale (affine)
         for x, y, r in round_ones:
             centre = registration.apply(np.array([[x, y]]))[0]
             if within(centre[None]):
-                circles.append((float(centre[0]), float(centre[1]), r))
+                circles.append((float(centre[0]), float(centre[1]), r * scale))
     obstacles: list[Wall | Cylinder] = [
         Wall(
             type="wall",
@@ -231,6 +240,8 @@ def load(name: str, data_dir: Path) -> SceneObstacles:
         Cylinder(type="cylinder", center=(round(x, 4), round(y, 4)), radius_m=r, height_m=WALL_HEIGHT_M)
         for x, y, r in circles
     )
+    for array in (registration.matrix, registration.offset, extent):
+        array.flags.writeable = False  # cached: shared by every caller
     return SceneObstacles(name, tuple(obstacles), registration, extent)
 
 
@@ -251,49 +262,77 @@ def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> S
     `{type: map}` entry replaced by its occupied cells as boxes (`twin.rosmap`, the file relative to
     the scenario), and the `scene`'s obstacles (moved by people.offset) appended with `scene`
     cleared, so that the result (what the episode, its log and its video use) stands on its own.
-    The goal is checked against the new obstacles as against the file's own (ScenarioError, as is a
-    bad map file); a missing data directory or original is a DataDirError."""
+    Checked against the file as its own obstacles are, with errors at the field they came from: the
+    goal against the new obstacles, the static map's size (ScenarioError, as is a bad map file); a
+    missing data directory or original is a DataDirError."""
     if scenario.scene is None and not any(isinstance(o, MapFile) for o in scenario.obstacles):
         return scenario
     obstacles: list[Any] = []
+    sources: list[tuple[str, ...]] = []  # the file's field each resolved obstacle comes from
     problems: list[str] = []  # the goal against what each file adds
+    where = f"{locate(scenario_path, ('goal',))}: goal"
     for i, o in enumerate(scenario.obstacles):
         if not isinstance(o, MapFile):
             obstacles.append(o)
+            sources.append(("obstacles", str(i)))
             continue
         try:
             cells = rosmap.boxes(rosmap.read(scenario_path.parent / o.file))
         except rosmap.MapError as e:
-            raise ScenarioError([f"{scenario_path}: obstacles.{i}.file: {e}"]) from None
+            raise ScenarioError(
+                [f"{locate(scenario_path, ('obstacles', i, 'file'))}: obstacles.{i}.file: {e}"]
+            ) from None
         boxes = tuple(Box(type="box", center=c, size=size, yaw_rad=yaw, height_m=o.height_m) for c, size, yaw in cells)
         obstacles.extend(boxes)
-        problems += goal_problems(scenario, boxes, f"obstacles.{i} (map {o.file}), box")
+        sources.extend([("obstacles", str(i))] * len(boxes))
+        problems += [f"{where}: {p}" for p in goal_problems(scenario, boxes, f"obstacles.{i} (map {o.file}), box")]
     if scenario.scene is not None:
         added = _scene_obstacles(scenario, scenario_path, data_dir)
         obstacles.extend(added)
-        problems += goal_problems(scenario, added, f"scene {scenario.scene}")
+        sources.extend([("scene",)] * len(added))
+        problems += [f"{where}: {p}" for p in goal_problems(scenario, added, f"scene {scenario.scene}")]
     if problems:
-        raise ScenarioError([f"{scenario_path}: goal: {p}" for p in problems])
-    return scenario.model_copy(update={"obstacles": tuple(obstacles), "scene": None})
+        raise ScenarioError(problems)
+    resolved = scenario.model_copy(update={"obstacles": tuple(obstacles), "scene": None})
+    try:
+        staticmap.check_size(resolved, sources)
+    except FieldError as e:
+        raise ScenarioError([f"{locate(scenario_path, e.field)}: {e}"]) from None
+    return resolved
 
 
 def _scene_obstacles(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> tuple[Wall | Cylinder, ...]:
     """The scenario's `scene` obstacles in the world (people.offset applied), read from `data_dir`."""
     name = scenario.scene
+    at = f"{locate(scenario_path, ('scene',))}: scene {name!r}"
+    people = scenario.people
+    if people is not None and people.dataset is not None:
+        # the obstacles are in the frame of the scene's benchmark recording: other people would walk elsewhere
+        stem = Path(SCENES[name].benchmark).stem
+        files = (people.dataset,) if isinstance(people.dataset, str) else people.dataset
+        if people.format != "eth_ucy" or any(not Path(f).stem.startswith(stem) for f in files):
+            raise ScenarioError(
+                [
+                    f"{at}: its obstacles are in the frame of {stem}.txt (eth_ucy format, its train/val cuts "
+                    f"too), but people.dataset is {people.dataset!r} ({people.format}); replay that recording"
+                ]
+            )
     if data_dir is None:
         raise DataDirError(
-            f"{scenario_path}: scene {name!r} needs the ETH/UCY data directory (its originals/); "
-            "pass --data-dir DIR or set TWIN_DATA=DIR"
+            f"{at} needs the ETH/UCY data directory (its originals/); pass --data-dir DIR or set TWIN_DATA=DIR"
         )
     check_data_dir(data_dir)
     missing = [f for f in _needed(SCENES[name]) if not (data_dir / f).is_file()]
     if missing:
-        raise DataDirError(f"{scenario_path}: scene {name!r} needs {', '.join(missing)} under {data_dir}")
+        raise DataDirError(
+            f"{at} needs {', '.join(missing)} under {data_dir} (OpenTraj's originals, as the data's SOURCE.md "
+            "lists them; `twin data fetch` brings the benchmark files only)"
+        )
     try:
         loaded = load(name, data_dir.resolve())
-    except (DatasetError, ValueError) as e:
-        raise DataDirError(f"{scenario_path}: scene {name!r}: {e}") from None
-    offset = scenario.people.offset if scenario.people is not None else Pose2D()
+    except (DatasetError, ValueError, ET.ParseError, TypeError) as e:
+        raise DataDirError(f"{at}: {e}") from None
+    offset = people.offset if people is not None else Pose2D()
     return tuple(_moved(o, offset) for o in loaded.obstacles)
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from planner.api import OccupancyGrid
-from twin.scenario import Box, Cylinder, FieldError, Scenario, Wall
+from twin.scenario import Box, Cylinder, FieldError, Scenario, Wall, require_resolved
 
 RESOLUTION_M = 0.05
 MARGIN_M = 3.0
@@ -30,30 +30,10 @@ def from_scenario(
     scenario: Scenario, resolution_m: float = RESOLUTION_M, margin_m: float = MARGIN_M
 ) -> OccupancyGrid | None:
     """The static map of `scenario`, or None when it has no obstacles (nothing to plan around)."""
+    require_resolved(scenario, "the static map")
     if not scenario.obstacles:
         return None
-    pts = [(scenario.robot.start.x, scenario.robot.start.y), (scenario.goal.x, scenario.goal.y)]
-    fields = [("robot", "start"), ("goal",)]
-    for i, o in enumerate(scenario.obstacles):
-        corners = _extent(o)
-        pts.extend(corners)
-        fields.extend([("obstacles", str(i))] * len(corners))
-    xy = np.array(pts, dtype=float)
-    origin = np.floor((xy.min(axis=0) - margin_m) / resolution_m) * resolution_m
-    cols, rows = np.ceil((xy.max(axis=0) + margin_m - origin) / resolution_m).astype(int)
-    if int(cols) * int(rows) > MAX_CELLS:
-        # the field farthest from the others' median is the likely typo
-        far = int(np.argmax(np.linalg.norm(xy - np.median(xy, axis=0), axis=1)))
-        raise FieldError(
-            fields[far],
-            (
-                f"the static map over robot.start, goal and the obstacles would span {cols * resolution_m:.0f} m x "
-                f"{rows * resolution_m:.0f} m ({int(cols) * int(rows)} cells of {resolution_m:g} m, "
-                f"at most {MAX_CELLS}); "
-                f"{'.'.join(fields[far])} at ({xy[far, 0]:g}, {xy[far, 1]:g}) is far from the rest: keep the scene "
-                f"within about {math.sqrt(MAX_CELLS) * resolution_m - 2 * margin_m:.0f} m"
-            ),
-        )
+    origin, cols, rows = _extent_of(scenario, resolution_m, margin_m)
     cx = origin[0] + (np.arange(cols) + 0.5) * resolution_m
     cy = origin[1] + (np.arange(rows) + 0.5) * resolution_m
     gx, gy = np.meshgrid(cx, cy)  # (rows, cols)
@@ -73,6 +53,46 @@ def from_scenario(
     occupied.flags.writeable = False  # shared by every Observation of the episode
     origin.flags.writeable = False
     return OccupancyGrid(origin_xy=origin, resolution_m=resolution_m, occupied=occupied)
+
+
+def check_size(
+    scenario: Scenario, sources: list[tuple[str, ...]], resolution_m: float = RESOLUTION_M, margin_m: float = MARGIN_M
+) -> None:
+    """FieldError unless `scenario`'s static map fits in MAX_CELLS; obstacle i is named `sources[i]` (the
+    field of the file it came from: a map's `obstacles.N`, or `scene`, for a scenario `twin.scenes`
+    resolved)."""
+    if scenario.obstacles:
+        _extent_of(scenario, resolution_m, margin_m, sources)
+
+
+def _extent_of(
+    scenario: Scenario, resolution_m: float, margin_m: float, sources: list[tuple[str, ...]] | None = None
+) -> tuple[np.ndarray, int, int]:
+    """The grid's origin (2,), columns and rows over the start, the goal and every obstacle with
+    `margin_m` to spare; FieldError naming the farthest field when it exceeds MAX_CELLS."""
+    pts = [(scenario.robot.start.x, scenario.robot.start.y), (scenario.goal.x, scenario.goal.y)]
+    fields = [("robot", "start"), ("goal",)]
+    for i, o in enumerate(scenario.obstacles):
+        corners = _extent(o)
+        pts.extend(corners)
+        fields.extend([sources[i] if sources is not None else ("obstacles", str(i))] * len(corners))
+    xy = np.array(pts, dtype=float)
+    origin = np.floor((xy.min(axis=0) - margin_m) / resolution_m) * resolution_m
+    cols, rows = np.ceil((xy.max(axis=0) + margin_m - origin) / resolution_m).astype(int)
+    if int(cols) * int(rows) > MAX_CELLS:
+        # the field farthest from the others' median is the likely typo
+        far = int(np.argmax(np.linalg.norm(xy - np.median(xy, axis=0), axis=1)))
+        raise FieldError(
+            fields[far],
+            (
+                f"the static map over robot.start, goal and the obstacles would span {cols * resolution_m:.0f} m x "
+                f"{rows * resolution_m:.0f} m ({int(cols) * int(rows)} cells of {resolution_m:g} m, "
+                f"at most {MAX_CELLS}); "
+                f"{'.'.join(fields[far])} at ({xy[far, 0]:g}, {xy[far, 1]:g}) is far from the rest: keep the scene "
+                f"within about {math.sqrt(MAX_CELLS) * resolution_m - 2 * margin_m:.0f} m"
+            ),
+        )
+    return origin, int(cols), int(rows)
 
 
 def _box(

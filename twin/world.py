@@ -17,7 +17,7 @@ from dm_control import mjcf
 
 from twin import names
 from twin.people import offstage_xy
-from twin.scenario import Box, Cylinder, FieldError, Scenario, Wall, memory_fix
+from twin.scenario import Box, Cylinder, FieldError, Scenario, Wall, memory_fix, require_resolved
 
 ROBOT_XML, SCENE_XML = names.ROBOT_XML, names.SCENE_XML
 
@@ -175,6 +175,7 @@ def _count_obstacle_geoms(scenario: Scenario) -> int:
 
 
 def _add_obstacles(arena: mjcf.RootElement, scenario: Scenario) -> None:
+    require_resolved(scenario, "the world")
     rgba = [0.55, 0.5, 0.45, 1.0]
     i = 0
     for o in scenario.obstacles:
