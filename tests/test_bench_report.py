@@ -155,7 +155,7 @@ def test_the_papers_rows_are_keyed_by_the_twins_planner_names_where_it_has_them(
     for key in paper.TABLE_1:
         assert key in names or key.lower() not in names, key
     assert paper.row("mppi-nar-nsi")["success"] == 88.5 and paper.row("cem-hybrid-st")["coll21"] == 9.3
-    assert paper.row("mppi-nar-st")["success"] == 82.9 and paper.row("CEM-Hybrid-L")["success"] == 87.0
+    assert paper.row("mppi-nar-st")["success"] == 82.9 and paper.row("cem-hybrid-l")["success"] == 87.0
 
 
 def test_the_rates_plot_asks_for_the_papers_marks_beside_intangible_test_lines_only(monkeypatch) -> None:

@@ -357,6 +357,8 @@ class Scenario(_Model):
             # a start at rest reads as it did before the start could carry a speed, so the hashes of
             # existing scenarios (the regression goldens hold them) stay what they were
             del start["v_mps"], start["w_radps"]
+        if doc["scene"] is None:  # likewise a scenario without a scene (the field came later)
+            del doc["scene"]
         return json.dumps(doc, sort_keys=True, separators=(",", ":"))
 
     def sha256(self) -> str:

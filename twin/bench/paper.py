@@ -3,7 +3,7 @@
 (maxFB as a percentage of the person's path) and ms per step on an RTX 2080Ti.
 
 Keys are the twin's planner names where the twin has that planner; rows the twin does not build
-(the RL baselines, the ablations) keep the paper's name.
+(the RL baselines) keep the paper's name.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ TABLE_1 = {
     "mppi-nar": (89.4, 10.4, 39.5, 0.2, 0.9, 144, 15.8),
     "cem-nar": (89.2, 10.7, 39.5, 0.1, 0.2, 126, 41.0),
     "cem-niar": (91.8, 7.5, 26.2, 0.7, 0.5, 152, 19.1),
-    "CEM-Hybrid-L": (87.0, 11.4, 37.5, 1.7, 7.4, 200, 35.1),
+    "cem-hybrid-l": (87.0, 11.4, 37.5, 1.7, 7.4, 200, 35.1),
     "cem-hybrid-st": (90.6, 9.3, 34.1, 0.2, 0.5, 143, 35.1),
     "mppi-niar": (92.7, 7.1, 28.3, 0.2, 1.3, 163, 9.4),
     "mppi-nar-st": (82.9, 17.1, 50.5, 0.1, 0.7, 148, 15.6),
