@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
 import torch
@@ -12,7 +10,7 @@ from planner.api import ParameterError
 from planner.predict import Prediction
 from planner.registry import PREDICTORS, make
 from planner.settings import CEMParams
-from tests.planner.toyworld import CONTEXT, Walker, drive, make_obs, wall_grid
+from tests.planner.toyworld import CONTEXT, StandInPredictor, Walker, drive, make_obs, wall_grid
 
 
 def test_defaults():
@@ -60,17 +58,10 @@ def test_bad_parameters(params, message):
         make("cem", CONTEXT, **params)
 
 
-class LatentLine:
+class LatentLine(StandInPredictor):
     """A stand-in for a NIAR's robot row: z (K, T, 2) decodes to steps of 0.15 + 0.05 tanh(z_0) m along +x."""
 
     name = "test-latent-line"
-    history_dt_s = None
-    conditioned = False
-    provides_log_likelihood = False
-    provides_unconditioned = False
-
-    def __init__(self, step_s: float, horizon_steps: int, **params: Any) -> None:
-        self.horizon = horizon_steps
 
     def begin(self, scene) -> None:
         self.start = scene.robot_state[:2]

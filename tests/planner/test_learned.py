@@ -28,7 +28,7 @@ from planner.models.nar import NAR, same_without
 from planner.models.niar import NIAR, NIARConfig
 from planner.predict import Prediction, build_scene, planning_predictor, select_people
 from planner.registry import PREDICTORS, make, make_predictor
-from tests.planner.toyworld import CONTEXT, LIMITS, Walker, drive, make_obs, wall_grid
+from tests.planner.toyworld import CONTEXT, LIMITS, StandInPredictor, Walker, drive, make_obs, wall_grid
 
 
 @pytest.fixture(scope="module")
@@ -454,16 +454,10 @@ def test_displacement_to_command_by_hand():
     assert displacement_to_command(np.zeros(2), 0.4) == (0.0, 0.0)
 
 
-class StraightToGoal:
+class StraightToGoal(StandInPredictor):
     """A stand-in policy: the robot agent walks 0.5 m per step straight to its goal; people stand."""
 
     name = "test-straight-to-goal"
-    conditioned = False
-    provides_log_likelihood = False
-    provides_unconditioned = False
-
-    def __init__(self, step_s: float, horizon_steps: int, **params: Any) -> None:
-        self.horizon = horizon_steps
 
     def begin(self, scene) -> None:
         start = scene.robot_state[:2]

@@ -165,3 +165,15 @@ def wall_grid(
         d = np.hypot(gx - p[0] - t * e[0], gy - p[1] - t * e[1])
         occ |= d <= thickness_m / 2 + resolution_m / 2
     return OccupancyGrid(lo, resolution_m, occ)
+
+
+class StandInPredictor:
+    """What the tests' stand-in predictors share: no capabilities, any history spacing, the horizon."""
+
+    history_dt_s = None
+    conditioned = False
+    provides_log_likelihood = False
+    provides_unconditioned = False
+
+    def __init__(self, step_s: float, horizon_steps: int, **params: object) -> None:
+        self.horizon = horizon_steps
