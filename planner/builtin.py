@@ -11,7 +11,7 @@ listing every name (`load_all`) imports them all.
 | mppi-niar | mppi | niar | imitation (phi3) required (NIAR people do not respond: no phi4) |
 | cem-nar | cem | nar | imitation and social (weight 10) required, goal weight 3 |
 | cem-niar | cem | niar | imitation required |
-| cem-hybrid | cem | hybrid (NIAR people, NAR judges the plan) | imitation required |
+| cem-hybrid | cem | hybrid (NIAR people, NAR judges the plan) | imitation required, goal weight 3 (tuning c10, t5) |
 | cem-hybrid-l | cem, space latent | hybrid (the robot's NIAR noise is the decision variable) | imitation required |
 | dwa-nar | dwa-pred | nar | (DWA's own scoring) |
 | gcbc-nar | gcbc | nar | (no search) |
