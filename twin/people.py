@@ -167,8 +167,6 @@ class PeopleReplay:
 
         p = len(kept)
         m = max([2] + [int(k[2][-1]) + 1 for k in kept])  # padded slots per person, >= 2
-        c, s_ = math.cos(offset_yaw_rad), math.sin(offset_yaw_rad)
-        rot = np.array([[c, -s_], [s_, c]])
         self.ids = _readonly(np.array([k[0].ped_id for k in kept], dtype=np.int64))
         self._slot0 = np.array([k[1] for k in kept], dtype=np.float64)  # (P,)
         self._last = np.array([int(k[2][-1]) for k in kept], dtype=np.int64)  # (P,) last slot
@@ -176,7 +174,7 @@ class PeopleReplay:
         xy = np.zeros((p, m, 2), dtype=np.float64)
         all_slots = np.arange(m)
         for i, (tr, _, slots, _) in enumerate(kept):
-            world = tr.xy @ rot.T + offset  # (N, 2)
+            world = dataset_to_world(tr.xy, offset, offset_yaw_rad)  # (N, 2)
             present[i, slots] = True
             # Sample slots hold the sample exactly (frac = 0). Gap slots hold the straight line
             # across the gap and padding slots the last sample: finite, plausible values for
@@ -304,6 +302,13 @@ class PeopleReplay:
             raise ValueError(f"states: t_s must have shape (T,), got {t.shape}")
         xy, vel, _, visible = self._eval(t, tracked=True)
         return xy, vel, visible
+
+
+def dataset_to_world(xy: np.ndarray, offset_xy: np.ndarray, offset_yaw_rad: float) -> np.ndarray:
+    """(N, 2) dataset-frame points in the world: R(offset_yaw) @ xy + offset_xy, as people.offset moves
+    the replayed people (and `twin.scenes` a recording's obstacles with them)."""
+    c, s_ = math.cos(offset_yaw_rad), math.sin(offset_yaw_rad)
+    return np.asarray(xy, dtype=np.float64) @ np.array([[c, -s_], [s_, c]]).T + np.asarray(offset_xy, dtype=np.float64)
 
 
 def offstage_xy(n: int) -> np.ndarray:

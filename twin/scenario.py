@@ -486,10 +486,15 @@ def goal_problems(sc: Scenario, obstacles: tuple[Obstacle, ...], source: str) ->
     return problems
 
 
+def names_files(sc: Scenario) -> bool:
+    """True where `sc` still names obstacles in files (`scene`, `{type: map}`) for `twin.scenes.resolve`."""
+    return sc.scene is not None or any(isinstance(o, MapFile) for o in sc.obstacles)
+
+
 def require_resolved(sc: Scenario, what: str) -> None:
-    """ValueError where `sc` still names obstacles in files (`scene`, `{type: map}`): `what` is built
-    only from a scenario that `twin.scenes.resolve` has turned into plain obstacles."""
-    if sc.scene is not None or any(isinstance(o, MapFile) for o in sc.obstacles):
+    """ValueError where `sc` still names obstacles in files: `what` is built only from a scenario that
+    `twin.scenes.resolve` has turned into plain obstacles."""
+    if names_files(sc):
         raise ValueError(f"{what} needs the scene and maps resolved first (twin.scenes.resolve)")
 
 

@@ -44,6 +44,7 @@ import numpy as np
 
 from planner.tracks import DatasetError, TrackSet, read_tracks
 from twin import rosmap, staticmap
+from twin.people import dataset_to_world
 from twin.scenario import (
     Box,
     Cylinder,
@@ -57,6 +58,7 @@ from twin.scenario import (
     check_data_dir,
     goal_problems,
     locate,
+    names_files,
 )
 
 WALL_THICKNESS_M = 0.2
@@ -246,15 +248,15 @@ def load(name: str, data_dir: Path) -> SceneObstacles:
 
 
 def _moved(o: Wall | Cylinder, pose: Pose2D) -> Wall | Cylinder:
-    """`o` from the dataset frame into the world: R(yaw) p + (x, y), as the people are moved."""
-    c, s_ = np.cos(pose.yaw_rad), np.sin(pose.yaw_rad)
+    """`o` from the dataset frame into the world, moved as the people are (`people.dataset_to_world`)."""
 
-    def move(p: tuple[float, float]) -> tuple[float, float]:
-        return (float(c * p[0] - s_ * p[1] + pose.x), float(s_ * p[0] + c * p[1] + pose.y))
+    def move(points: tuple[tuple[float, float], ...]) -> tuple[tuple[float, float], ...]:
+        world = dataset_to_world(np.array(points, dtype=float), np.array([pose.x, pose.y]), pose.yaw_rad)
+        return tuple((float(x), float(y)) for x, y in world)
 
     if isinstance(o, Cylinder):
-        return o.model_copy(update={"center": move(o.center)})
-    return o.model_copy(update={"points": tuple(move(p) for p in o.points)})
+        return o.model_copy(update={"center": move((o.center,))[0]})
+    return o.model_copy(update={"points": move(o.points)})
 
 
 def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> Scenario:
@@ -265,7 +267,7 @@ def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> S
     Checked against the file as its own obstacles are, with errors at the field they came from: the
     goal against the new obstacles, the static map's size (ScenarioError, as is a bad map file); a
     missing data directory or original is a DataDirError."""
-    if scenario.scene is None and not any(isinstance(o, MapFile) for o in scenario.obstacles):
+    if not names_files(scenario):
         return scenario
     obstacles: list[Any] = []
     sources: list[tuple[str, ...]] = []  # the file's field each resolved obstacle comes from
