@@ -4,7 +4,8 @@ Prints one JSON object. Medians over repeats; the ratio is measured in the same 
 model, so it is comparable across machines. Two scenes: 10 people standing on a ring (synthetic), and
 the real workload, a UNIV window (`scenarios/univ_students003.yaml`, about 50 people on stage of 110
 replayed; needs TWIN_DATA, else left out), each with a planner that always commands the same (the
-twin's own loop cost: physics, people, lidar, observation, metrics). Run: `.venv/bin/python benchmarks/loop.py`.
+twin's own loop cost: physics, people, lidar, observation, metrics), people as capsules. Run:
+`.venv/bin/python benchmarks/loop.py`.
 """
 
 from __future__ import annotations
@@ -69,6 +70,9 @@ def _episode(path: Path, seconds: float | None = None) -> Episode:
     sc, p = scenario.load(path)
     if seconds is not None:
         sc = sc.model_copy(update={"timeout_s": seconds})
+    # capsule people, as this benchmark measured before legged bodies became the default
+    # (benchmarks/people_bodies.py measures legged people against capsules)
+    sc = sc.model_copy(update={"people": sc.people.model_copy(update={"body": "capsule"})})
     ep = Episode.build(sc, p, scenario.data_dir_of(None))
     ep.planner = Idle()
     return ep

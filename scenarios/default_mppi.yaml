@@ -1,8 +1,9 @@
 # The default scene planned by MPPI with constant-velocity predictions; no dataset needed.
 # Two synthetic flows of people (scenarios/crowds/crossing.txt, made by `python -m twin.synthetic`)
 # cross the robot's straight path; a few static obstacles stand beside it.
-# What you will see (seed 0): MPPI reaches the goal at 16.4 s (success true), closest person
-# centre 0.56 m, no contact, path 9.7 m: faster and wider of people than DWA (default.yaml).
+# What you will see (seed 0, people with legs, the default body): MPPI reaches the goal at 16.4 s
+# (success true), closest person centre 0.57 m, no contact, path 9.7 m: faster and wider of people
+# than DWA (default.yaml, whose people are capsules).
 version: 1
 name: default_mppi
 description: LoCoBot crosses two flows of walking people to a goal 10 m ahead, planned by MPPI (constant velocity)

@@ -2,7 +2,7 @@
 # planner/weights/nar.pt); no dataset needed.
 # Two synthetic flows of people (scenarios/crowds/crossing.txt, made by `python -m twin.synthetic`)
 # cross the robot's straight path; a few static obstacles stand beside it.
-# What you will see (seed 0): the goal at 16.3 s (success true), closest person centre 0.80 m,
+# What you will see (seed 0): the goal at 16.1 s (success true), closest person centre 0.82 m,
 # no contact, path 9.9 m.
 version: 1
 name: default_mppi_nar

@@ -2,8 +2,8 @@
 # planner/weights/niar.pt); no dataset needed.
 # Two synthetic flows of people (scenarios/crowds/crossing.txt, made by `python -m twin.synthetic`)
 # cross the robot's straight path; a few static obstacles stand beside it.
-# What you will see (seed 0): the goal at 18.9 s (success true), closest person centre 0.75 m,
-# no contact, path 9.9 m.
+# What you will see (seed 0): the goal at 19.5 s (success true), closest person centre 0.72 m,
+# no contact, path 10.0 m.
 version: 1
 name: default_mppi_niar
 description: LoCoBot crosses two flows of walking people to a goal 10 m ahead, planned by MPPI-NIAR (learned people model, planner/weights/niar.pt)

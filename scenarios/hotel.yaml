@@ -2,7 +2,7 @@
 # sidewalk's edge, rebuilt from the data's originals/, twin/scenes.py): the robot drives along the
 # sidewalk past them, among the people walking both ways. Needs the ETH/UCY data directory.
 # What you will see (seed 0): the goal at 20.1 s, but a person walking by touches the robot (person_contact
-# true, success false; closest centre 0.30 m).
+# true, success false; closest centre 0.27 m).
 version: 1
 name: hotel
 description: LoCoBot drives along the HOTEL sidewalk past the tram stop's shelter and poles

@@ -1,8 +1,8 @@
 # UNIV (UCY students003), the densest ETH/UCY scene and the paper's test scene, with MPPI
 # (constant-velocity predictions) and tangible people.
 # Needs the ETH/UCY data directory (--data-dir or TWIN_DATA); 0.4 s per 10-frame step.
-# What you will see (seed 0): the goal at 20.5 s, but one person brushes the robot (person_contact
-# true, success false; closest centre 0.32 m, no centre-distance collision, success_paper true).
+# What you will see (seed 0): the goal at 20.4 s, but one person brushes the robot (person_contact
+# true, success false; closest centre 0.27 m, no centre-distance collision, success_paper true).
 version: 1
 name: univ_students003_mppi
 description: LoCoBot crosses the UNIV plaza through the students003 crowd, planned by MPPI (constant velocity)

@@ -1,7 +1,7 @@
 # UNIV (UCY students003), the densest ETH/UCY scene and the paper's test scene, with MPPI-NAR
 # (the learned NAR people model, planner/weights/nar.pt) and tangible people.
 # Needs the ETH/UCY data directory (--data-dir or TWIN_DATA); 0.4 s per 10-frame step.
-# What you will see (seed 0): the goal at 19.9 s (success true), closest person centre 0.46 m,
+# What you will see (seed 0): the goal at 19.7 s (success true), closest person centre 0.46 m,
 # no contact, path 12.0 m.
 version: 1
 name: univ_students003_mppi_nar

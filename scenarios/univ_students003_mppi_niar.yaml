@@ -1,7 +1,7 @@
 # UNIV (UCY students003), the densest ETH/UCY scene and the paper's test scene, with MPPI-NIAR
 # (the learned NIAR people model, planner/weights/niar.pt) and tangible people.
 # Needs the ETH/UCY data directory (--data-dir or TWIN_DATA); 0.4 s per 10-frame step.
-# What you will see (seed 0): the goal at 21.8 s (success true), closest person centre 0.47 m,
+# What you will see (seed 0): the goal at 20.0 s (success true), closest person centre 0.47 m,
 # no contact, path 12.0 m.
 version: 1
 name: univ_students003_mppi_niar

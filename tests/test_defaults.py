@@ -54,4 +54,4 @@ def test_a_scene_with_nobody_uses_the_people_defaults(tmp_path) -> None:
     ep = Episode.build(sc, resolved, None)
     obs = ep.observations.observe(0.0, ep.lidar.scan())
     assert (obs.person_radius_m, obs.history_dt_s) == (scenario.PERSON_RADIUS_M, scenario.HISTORY_DT_S)
-    assert ep.metrics.person_radius_m == scenario.PERSON_RADIUS_M
+    assert ep.metrics.person_reach_m == scenario.PERSON_RADIUS_M

@@ -94,11 +94,26 @@ def test_crowd_too_large_for_memory_names_the_setting(tmp_path: Path) -> None:
     rows += [(10, i, 0.05 * math.cos(i), 0.05 * math.sin(i)) for i in range(1, 301)]
     rows += [(20, i, 0.05 * math.cos(i), 0.05 * math.sin(i)) for i in range(1, 301)]
     write_people(tmp_path, sorted(rows))
-    m = _run(tmp_path, "people: {file: people.txt}\nphysics: {memory_mb: 1}\n")
+    m = _run(tmp_path, "people: {file: people.txt, body: capsule}\nphysics: {memory_mb: 1}\n")
     assert m["termination"] == "physics_error"
     assert m["error"]["kind"] in ("mjWARN_CNSTRFULL", "mjWARN_CONTACTFULL")
     assert "physics.memory_mb" in m["error"]["fix"]
     assert m["error"]["t_s"] == pytest.approx(0.5)  # seen at the first control step after they appear
+    # the same crowd with legs: the same warning (a person is one body with seven geoms)
+    m = _run(tmp_path, "people: {file: people.txt}\nphysics: {memory_mb: 1}\n")
+    assert m["termination"] == "physics_error" and m["error"]["kind"] in ("mjWARN_CNSTRFULL", "mjWARN_CONTACTFULL")
+
+
+def test_crowd_whose_geoms_overflow_the_collision_pass_names_the_setting(tmp_path: Path) -> None:
+    # 1000 intangible people with legs (7000 geoms) standing in a grid, away from the robot: the
+    # collision pass's scratch space outgrows a 1 MB arena before any contact (MuJoCo's fatal error,
+    # not a warning), at the first forward pass; the episode ends with the same error and fix
+    rows = [(f, i, 5 + 0.4 * (i % 30), 0.4 * (i // 30)) for f in (0, 10) for i in range(1, 1001)]
+    write_people(tmp_path, sorted(rows))
+    m = _run(tmp_path, "people: {file: people.txt, tangible: false}\nphysics: {memory_mb: 1}\n")
+    assert m["termination"] == "physics_error" and m["error"]["kind"] == "mj_stackAlloc"
+    assert m["error"]["t_s"] == 0.0 and "out of memory" in m["error"]["message"]
+    assert "physics.memory_mb" in m["error"]["fix"]
 
 
 def test_ordinary_episode_has_no_error(tmp_path: Path) -> None:

@@ -92,7 +92,7 @@ def test_person_capsule_behind_the_robot(tmp_path: Path) -> None:
     ep = _episode(
         tmp_path,
         """
-        people: {file: people.txt, tangible: false}
+        people: {file: people.txt, tangible: false, body: capsule}
     """,
     )
     ranges = ep.lidar.scan()

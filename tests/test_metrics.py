@@ -46,10 +46,10 @@ def _metrics() -> EpisodeMetrics:
         goal_tolerance_m=0.3,
         timeout_s=10.0,
         robot_radius_m=0.2266,
-        person_radius_m=0.2,
+        person_reach_m=0.2,
         model=_MODEL,
         robot_geoms=np.array([0, 1]),
-        person_geoms=np.array([2, 3, 4]),
+        person_geoms=np.array([[2], [3], [4]]),
         obstacle_geoms=none,
     )
 

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from twin import names
+from twin.body import CapsuleFigure
 from twin.people import (
     OFFSTAGE_PITCH_M,
     OFFSTAGE_X0_M,
@@ -446,11 +447,15 @@ def test_replay_and_training_windows_share_biwi_eth_time_base(tmp_path: Path) ->
 # Mocap writer
 
 
+CAPSULE = CapsuleFigure(0.2, 1.7)
+
+
 def _three_people_model():
     mujoco = pytest.importorskip("mujoco")
     bodies = "".join(
         f'<body name="{names.person_body(i)}" mocap="true">'
-        f'<geom name="{names.person_geom(i)}" type="capsule" size="0.2 0.65" group="{names.GROUP_PEOPLE}"/>'
+        f'<geom name="{names.person_geom(i)}" type="capsule" size="0.2 0.65" pos="0 0 0.85" '
+        f'group="{names.GROUP_PEOPLE}"/>'
         "</body>"
         for i in range(3)
     )
@@ -462,9 +467,15 @@ def _three_people_model():
     return mujoco, model, data, ids
 
 
+def _geoms(model) -> np.ndarray:
+    return np.array([[model.geom(names.person_geom(i)).id] for i in range(3)])
+
+
 def test_people_bodies_pose_and_offstage() -> None:
     mujoco, model, data, ids = _three_people_model()
-    bodies = PeopleBodies(model, data, ids, z_center_m=0.85)  # capsule centre: 0.65 + 0.2 above floor
+    bodies = PeopleBodies(
+        model, data, ids, _geoms(model), CAPSULE
+    )  # body frames on the floor, capsule centres 0.85 m up
     state = PeopleState(
         t_s=0.0,
         xy=np.array([[1.0, 0.0], [2.0, 0.0], [0.0, 3.0]]),
@@ -474,12 +485,12 @@ def test_people_bodies_pose_and_offstage() -> None:
     )
     bodies.apply(state)
     mujoco.mj_forward(model, data)
-    np.testing.assert_allclose(data.mocap_pos[ids[0]], [1.0, 0.0, 0.85])
+    np.testing.assert_allclose(data.mocap_pos[ids[0]], [1.0, 0.0, 0.0])
     np.testing.assert_allclose(data.mocap_quat[ids[0]], [1.0, 0.0, 0.0, 0.0])
     # heading pi -> quat (cos pi/2, 0, 0, sin pi/2) = (0, 0, 0, 1).
     np.testing.assert_allclose(data.mocap_quat[ids[2]], [0.0, 0.0, 0.0, 1.0], atol=1e-15)
     # Invisible person 1 parked at (1e4 + 3 * 1, 1e4, z).
-    np.testing.assert_allclose(data.mocap_pos[ids[1]], [OFFSTAGE_X0_M + OFFSTAGE_PITCH_M, OFFSTAGE_Y_M, 0.85])
+    np.testing.assert_allclose(data.mocap_pos[ids[1]], [OFFSTAGE_X0_M + OFFSTAGE_PITCH_M, OFFSTAGE_Y_M, 0.0])
     assert np.linalg.norm(data.xpos[model.body(names.person_body(1)).id][:2]) > 1e4
 
     group = np.zeros(6, dtype=np.uint8)
@@ -498,16 +509,16 @@ def test_people_bodies_pose_and_offstage() -> None:
 
     # Visible again: back in place, yawed by pi/2 -> (cos pi/4, 0, 0, sin pi/4).
     bodies.apply(dataclasses.replace(state, visible=np.array([True, True, False])))
-    np.testing.assert_allclose(data.mocap_pos[ids[1]], [2.0, 0.0, 0.85])
+    np.testing.assert_allclose(data.mocap_pos[ids[1]], [2.0, 0.0, 0.0])
     np.testing.assert_allclose(data.mocap_quat[ids[1]], [math.sqrt(0.5), 0, 0, math.sqrt(0.5)])
     # Two parked people get distinct places, 3 m apart.
-    np.testing.assert_allclose(data.mocap_pos[ids[2]], [OFFSTAGE_X0_M + 2 * OFFSTAGE_PITCH_M, OFFSTAGE_Y_M, 0.85])
+    np.testing.assert_allclose(data.mocap_pos[ids[2]], [OFFSTAGE_X0_M + 2 * OFFSTAGE_PITCH_M, OFFSTAGE_Y_M, 0.0])
 
 
 def test_parked_people_leave_the_lidars_groups_and_come_back() -> None:
     mujoco, model, data, ids = _three_people_model()
     geoms = [model.geom(names.person_geom(i)).id for i in range(3)]
-    bodies = PeopleBodies(model, data, ids, z_center_m=0.85)
+    bodies = PeopleBodies(model, data, ids, _geoms(model), CAPSULE)
     state = PeopleState(
         0.0, np.array([[1.0, 0.0], [2.0, 0.0], [0.0, 3.0]]), np.zeros((3, 2)), np.zeros(3), np.ones(3, bool)
     )
@@ -516,7 +527,7 @@ def test_parked_people_leave_the_lidars_groups_and_come_back() -> None:
     bodies.apply(dataclasses.replace(state, visible=np.array([False, True, True])))
     assert model.geom_group[geoms].tolist() == [names.GROUP_PARKED, names.GROUP_PEOPLE, names.GROUP_PEOPLE]
     # a reused world: new bodies on the same model find the parked geoms, and set them at the first pose
-    again = PeopleBodies(model, data, ids, z_center_m=0.85)
+    again = PeopleBodies(model, data, ids, _geoms(model), CAPSULE)
     again.apply(state)
     assert model.geom_group[geoms].tolist() == [names.GROUP_PEOPLE] * 3
     # the lidar's groups see a person on stage (along +x, person 0's surface at 0.8 m) and skip a geom in
@@ -533,9 +544,9 @@ def test_parked_people_leave_the_lidars_groups_and_come_back() -> None:
 
 def test_people_bodies_from_replay(hand: PeopleReplay) -> None:
     mujoco, model, data, ids = _three_people_model()
-    bodies = PeopleBodies(model, data, ids, z_center_m=0.85)
+    bodies = PeopleBodies(model, data, ids, _geoms(model), CAPSULE)
     bodies.apply(hand.state(0.2))  # ped 1 at (0.2, 0) visible, ped 2 unseen, ped 3 at (5, 5)
-    np.testing.assert_allclose(data.mocap_pos[ids], [[0.2, 0, 0.85], [1e4 + 3, 1e4, 0.85], [5, 5, 0.85]])
+    np.testing.assert_allclose(data.mocap_pos[ids], [[0.2, 0, 0], [1e4 + 3, 1e4, 0], [5, 5, 0]])
     mujoco.mj_step(model, data)
     assert data.warning.number.sum() == 0
 
@@ -557,9 +568,9 @@ def test_world_compiles_people_where_they_are_parked(tmp_path: Path) -> None:
 def test_people_bodies_rejects_bad_ids() -> None:
     _, model, data, ids = _three_people_model()
     with pytest.raises(ValueError, match="distinct"):
-        PeopleBodies(model, data, np.array([0, 0]), 0.85)
+        PeopleBodies(model, data, np.array([0, 0]), _geoms(model)[:2], CAPSULE)
     with pytest.raises(ValueError, match=r"\[0, 3\)"):
-        PeopleBodies(model, data, np.array([0, 3]), 0.85)
+        PeopleBodies(model, data, np.array([0, 3]), _geoms(model)[:2], CAPSULE)
 
 
 # ---------------------------------------------------------------------------------------------

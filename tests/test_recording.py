@@ -9,7 +9,6 @@ arrives at 0.8 s. A cylinder 0.25 m behind the lidar, nearer than range_min_m = 
 
 from __future__ import annotations
 
-import hashlib
 import io
 import json
 import math
@@ -301,7 +300,7 @@ def test_metadata_has_what_a_rerun_and_a_rerender_need(run: Run) -> None:
     twin_meta = meta["twin"]
     sc = run.episode.scenario
     assert twin_meta["scenario_json"] == sc.canonical_json()
-    assert twin_meta["scenario_sha256"] == hashlib.sha256(sc.canonical_json().encode()).hexdigest()
+    assert twin_meta["scenario_sha256"] == sc.sha256()
     assert twin_meta["seed"] == "3" and twin_meta["planner_name"] == "dwa"
     assert json.loads(twin_meta["planner_params_json"]) == {}
     assert isinstance(json.loads(twin_meta["planner_resolved_params_json"]), dict)  # DWAParams, resolved

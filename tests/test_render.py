@@ -289,20 +289,27 @@ def test_the_renderer_colours_each_person_by_id(tmp_path: Path, gl_ready: None) 
 
     crowd = (REPO / "scenarios" / "default.yaml").read_text()
     crowd = crowd.replace("file: crowds/crossing.txt", f"file: {REPO / 'scenarios/crowds/crossing.txt'}")
-    ep = _episode(write_scenario(tmp_path, crowd))
+    ep = _episode(write_scenario(tmp_path, crowd.replace("body: capsule", "body: legged")))
     ids = ep.people_ids
     assert len(ids) >= 2
     opts = render.VideoOptions(camera="chase", width=160, height=120)
     scene = render.SceneRenderer(ep.world, ep.scenario, opts, ids)
     try:
-        for geom, ped_id in zip(ep.world.person_geoms, ids):
-            np.testing.assert_array_equal(
-                scene.model.geom_rgba[geom], render.person_rgba(int(ped_id)).astype(np.float32)
-            )
+        parts = [part.name for part in ep.world.figure.parts]
+        assert parts == ["pelvis", "torso", "head", "leg_l", "leg_r", "arm_l", "arm_r"]
+        cloth = ["shirt", "shirt", "skin", "trousers", "trousers", "shirt", "shirt"]
+        for geoms, ped_id in zip(ep.world.person_geoms, ids):
+            for geom, kind in zip(geoms, cloth):
+                np.testing.assert_array_equal(
+                    scene.model.geom_rgba[geom], render.person_rgba(int(ped_id), kind).astype(np.float32)
+                )
+        # a shirt in the person's colour, trousers at half its value, skin the same for everyone
+        shirt, trousers = render.person_rgba(1), render.person_rgba(1, "trousers")
+        np.testing.assert_allclose(trousers[:3], shirt[:3] / 2)
+        np.testing.assert_array_equal(render.person_rgba(1, "skin"), render.person_rgba(7, "skin"))
         # the simulation's model keeps its own colours: the renderer colours a copy
-        assert not np.array_equal(
-            ep.world.model.geom_rgba[ep.world.person_geoms[0]], scene.model.geom_rgba[ep.world.person_geoms[0]]
-        )
+        torso = ep.world.person_geoms[0, 1]
+        assert not np.array_equal(ep.world.model.geom_rgba[torso], scene.model.geom_rgba[torso])
     finally:
         scene.close()
     with pytest.raises(ValueError, match="1 people ids for"):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from pathlib import Path
 
@@ -108,7 +110,11 @@ def test_a_start_velocity_outside_the_limits_is_an_input_error(tmp_path: Path) -
 
 def test_a_start_at_rest_hashes_as_before_the_start_had_a_speed(tmp_path: Path) -> None:
     sc, _ = scenario.load(_scenario(tmp_path, 0.0, 0.0, (0.0, 0.0)))
-    assert '"v_mps"' not in sc.canonical_json().split('"start"')[1].split("}")[0]
+    doc = json.loads(sc.canonical_json())  # what a log holds: every field
+    assert doc["robot"]["start"]["v_mps"] == 0.0 and doc["robot"]["start"]["w_radps"] == 0.0
+    # the identity leaves out what every scenario meant before the fields existed
+    del doc["robot"]["start"]["v_mps"], doc["robot"]["start"]["w_radps"], doc["scene"]
+    assert sc.sha256() == hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     moving, _ = scenario.load(_scenario(tmp_path, 0.1, 0.0, (0.0, 0.0)))
     assert moving.sha256() != sc.sha256()
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import subprocess
 import sys
@@ -346,3 +347,22 @@ def test_a_bad_dataset_is_one_error_at_its_field(tmp_path: Path, dataset: str) -
     with pytest.raises(scenario.ScenarioError) as err:
         scenario.load(path)
     assert len(err.value.problems) == 1 and ": people.dataset: " in err.value.problems[0], err.value.problems
+
+
+def test_capsule_people_hash_as_before_the_body_field_and_logs_keep_it(tmp_path: Path) -> None:
+    # every person was a capsule before `people.body` came: a capsule scenario keeps its identity (the
+    # regression goldens hold those hashes), a legged one is another scenario, and the log's JSON,
+    # which a re-render rebuilds the world from, keeps the field either way
+    base = {"version": 1, "name": "b", "timeout_s": 1.0, "goal": {"x": 1.0, "y": 0.0}}
+    capsule = scenario.Scenario.model_validate({**base, "people": {"file": "p.txt", "body": "capsule"}})
+    legged = scenario.Scenario.model_validate({**base, "people": {"file": "p.txt"}})
+    assert legged.people.body == "legged"  # the default
+    doc = json.loads(capsule.canonical_json())
+    assert doc["people"]["body"] == "capsule"
+    del doc["people"]["body"], doc["robot"]["start"]["v_mps"], doc["robot"]["start"]["w_radps"], doc["scene"]
+    assert (
+        capsule.sha256() == hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    )
+    assert legged.sha256() != capsule.sha256()
+    again = scenario.Scenario.model_validate_json(capsule.canonical_json())  # as twin.logread reads a log
+    assert again.people.body == "capsule" and again.sha256() == capsule.sha256()

@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 import planner.api as papi
-from twin import names, planners, scenes
+from twin import body, names, planners, scenes
 from twin import people as people_mod
 from twin import scenario as scenario_mod
 from twin import world as world_mod
@@ -126,7 +126,10 @@ class Episode:
         model, data = world.model, world.data
         bodies = None
         if replay is not None:
-            bodies = people_mod.PeopleBodies(model, data, world.person_mocap, z_center_m=0.0)
+            # a figure of this episode's own: a legged figure's gait integrates the episode (a world is reused)
+            bodies = people_mod.PeopleBodies(
+                model, data, world.person_mocap, world.person_geoms, body.figure_of(scenario)
+            )
         # one seed per episode: independent streams for the lidar noise and the planner
         lidar_seq, planner_seq = np.random.SeedSequence(scenario.seed).spawn(2)
         lidar = Lidar(model, data, world.lidar_site, world.base_body, scenario.lidar, np.random.default_rng(lidar_seq))
@@ -136,13 +139,12 @@ class Episode:
         observations = ObservationBuilder(scenario, robot, lidar, replay, robot_radius, robot_past)
         planner = planners.make(scenario)
         planner.reset(int(planner_seq.generate_state(1, dtype=np.uint64)[0]))
-        person_r = scenario.people.radius_m if scenario.people is not None else scenario_mod.PERSON_RADIUS_M
         metrics = EpisodeMetrics(
             goal_xy=np.array([scenario.goal.x, scenario.goal.y]),
             goal_tolerance_m=scenario.goal.tolerance_m,
             timeout_s=scenario.timeout_s,
             robot_radius_m=robot_radius,
-            person_radius_m=person_r,
+            person_reach_m=world.figure.reach_m,
             model=model,
             robot_geoms=world.robot_geoms,
             person_geoms=world.person_geoms,
@@ -200,7 +202,9 @@ class Episode:
                     self.bodies.begin_interval(now, following)
                 for k in range(1, substeps + 1):
                     mujoco.mj_step(model, data)
-                    if now is not None:
+                    # intangible people touch nothing between control steps, where rays and metrics
+                    # look at them, so they are placed only at the interval's end
+                    if now is not None and (k == substeps or sc.people.tangible):
                         self.bodies.between(k / substeps)
                 if now is not None:
                     now = following
@@ -211,6 +215,19 @@ class Episode:
                 _check_physics(data, warnings_seen, t, step, sc.physics.memory_mb)
         except PhysicsError as e:
             self.metrics.fail(t, "physics_error", e.failure.as_dict())
+        except mujoco.FatalError as e:
+            # MuJoCo's arena can also run out before any contact is counted (the collision pass's
+            # scratch space grows with the geoms in a crowd): the same shortage, the same fix
+            if "out of memory" not in str(e):
+                raise
+            failure = Failure(
+                "mj_stackAlloc",
+                t,
+                step,
+                f"MuJoCo ran out of memory: {str(e).splitlines()[0]}",
+                scenario_mod.memory_fix(sc.physics.memory_mb),
+            )
+            self.metrics.fail(t, "physics_error", failure.as_dict())
         final = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
         mujoco.mj_getState(model, data, final, mujoco.mjtState.mjSTATE_INTEGRATION)
         return EpisodeResult(self.metrics.summary(), final, plan_ms)

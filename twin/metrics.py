@@ -39,10 +39,10 @@ class EpisodeMetrics:
     goal_tolerance_m: float
     timeout_s: float
     robot_radius_m: float
-    person_radius_m: float
+    person_reach_m: float  # no part of a person is farther from their centre, horizontally
     model: mujoco.MjModel
     robot_geoms: np.ndarray
-    person_geoms: np.ndarray
+    person_geoms: np.ndarray  # (P, G) each person's collision geoms
     obstacle_geoms: np.ndarray
     steps: int = 0
     t_s: float = 0.0
@@ -66,7 +66,7 @@ class EpisodeMetrics:
         self._robot_mask = np.zeros(ngeom, bool)
         self._robot_mask[self.robot_geoms] = True
         self._person_mask = np.zeros(ngeom, bool)
-        self._person_mask[self.person_geoms] = True
+        self._person_mask[np.asarray(self.person_geoms).reshape(-1)] = True
         self._obstacle_mask = np.zeros(ngeom, bool)
         self._obstacle_mask[self.obstacle_geoms] = True
         collides = (self.model.geom_contype[self.robot_geoms] != 0) | (
@@ -122,13 +122,14 @@ class EpisodeMetrics:
     def touching(
         self, robot_xy: np.ndarray, people_xy: np.ndarray, visible: np.ndarray, data: mujoco.MjData
     ) -> np.ndarray:
-        """(P,) bool: which visible people's capsules a robot collision geom touches now (exact geometry)."""
-        reach = self.robot_radius_m + self.person_radius_m  # nobody farther can touch
+        """(P,) bool: which visible people's bodies a robot collision geom touches now (exact geometry)."""
+        reach = self.robot_radius_m + self.person_reach_m  # nobody farther can touch
         out = np.zeros(len(people_xy), bool)
         for i in np.flatnonzero(visible & (np.linalg.norm(people_xy - robot_xy, axis=1) < reach)):
-            person = int(self.person_geoms[i])
             out[i] = any(
-                mujoco.mj_geomDistance(self.model, data, g, person, 0.01, None) <= 0.0 for g in self._robot_collision
+                mujoco.mj_geomDistance(self.model, data, g, int(part), 0.01, None) <= 0.0
+                for part in self.person_geoms[i]
+                for g in self._robot_collision
             )
         return out
 

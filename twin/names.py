@@ -27,10 +27,14 @@ LIDAR_SITE = "lidar"
 HOME_KEYFRAME = "home"
 
 # Geom groups: the lidar sees groups 0 and 1 only, so it never sees the robot (group 3),
-# anything visual-only (group 2) or parked people (group 5); renderers show 0-2 by default.
+# anything visual-only (group 2), people's parts above its plane (also group 2) or parked people
+# (group 5); renderers show 0-2 by default.
 GROUP_WORLD = 0  # floor, obstacles, walls
 GROUP_PEOPLE = 1  # people's collision capsules (seen by the lidar even when intangible)
 GROUP_VISUAL = 2  # visual-only geometry (Menagerie's "visual" class)
+# people's parts that stay above the lidar's plane (twin.world.SCAN_MARGIN_M): they collide (their
+# contype says so) and cameras show them, but rays skip them, as they skip visual-only geometry
+GROUP_UNSCANNED = GROUP_VISUAL
 GROUP_ROBOT_COLLISION = 3  # robot collision geometry (Menagerie's "collision" class)
 GROUP_OVERLAY = 4  # goal, plans, trails drawn into the scene for videos
 GROUP_PARKED = 5  # people's geoms while they are off stage: the lidar's rays skip them without a test
@@ -40,8 +44,9 @@ def person_body(index: int) -> str:
     return f"person_{index}"
 
 
-def person_geom(index: int) -> str:
-    return f"person_{index}_capsule"
+def person_geom(index: int, part: str = "capsule") -> str:
+    """One of person `index`'s collision geoms, by its `twin.body.Part` name."""
+    return f"person_{index}_{part}"
 
 
 def obstacle_geom(index: int) -> str:

@@ -37,6 +37,7 @@ from planner.tracks import (
 )
 from twin import names
 from twin import scenario as scenario_mod
+from twin.body import STILL_SPEED_MPS, Figure
 from twin.scenario import Scenario
 
 if TYPE_CHECKING:  # the replay must work without importing MuJoCo
@@ -62,10 +63,6 @@ __all__ = [
 # (e.g. 3.2 + 0.4 = 3.6000000000000005 s), which would otherwise make a person blink out at the
 # exact instant of their last sample. 1e-9 steps is 0.4 ns at 0.4 s per step.
 _SNAP_STEPS = 1e-9
-
-# Below this speed a person counts as standing still and keeps their previous heading, so that
-# annotation jitter of a standing person does not spin their body.
-STILL_SPEED_MPS = 0.1
 
 # Where people who are not visible are parked, and where the world compiles their bodies: person i at
 # (OFFSTAGE_X0_M + OFFSTAGE_PITCH_M * i, OFFSTAGE_Y_M). 10 km is far beyond the lidar's 12 m range and
@@ -318,19 +315,29 @@ def offstage_xy(n: int) -> np.ndarray:
 
 
 class PeopleBodies:
-    """Writes people's poses into MuJoCo mocap bodies (the only writer of people's mocap poses).
+    """Writes people's poses into MuJoCo: the only writer of their mocap poses and limb geom poses.
 
     mocap_ids: (P,) the mocap index (`model.body_mocapid[body_id]`) of person i's body, in the
-    replay's order. z_center_m: height of the body frame above the floor (m), e.g. the capsule's
-    centre. Visible people are placed at their position, yawed to their heading; the others are
-    parked off stage at `offstage_xy`, so neither the lidar (12 m) nor contacts can reach them.
-    Their people-group geoms then move to `names.GROUP_PARKED`: out of reach they change no scan, but
-    `mj_multiRay` would still bound every one of them for every scan (in a UNIV world most people are
-    parked at any time); in that group the rays skip them at no cost. The model's groups are written
-    when someone enters or leaves, so a world reused by another episode is right after its first pose.
+    replay's order. person_geoms: (P, G) each person's geoms in the figure's `parts` order.
+    figure: the people's `twin.body` figure, which turns a person's position and heading into their
+    body's pose and their limbs' (the limbs' geom poses in the body, `model.geom_pos`/`geom_quat`).
+    Visible people are placed; the others are parked off stage at `offstage_xy`, so neither the
+    lidar (12 m) nor contacts can reach them. Their people-group geoms then move to
+    `names.GROUP_PARKED`: out of reach they change no scan, but `mj_multiRay` would still bound every
+    one of them for every scan (in a UNIV world most people are parked at any time); in that group
+    the rays skip them at no cost. The model's groups are written when someone enters or leaves, so
+    a world reused by another episode is right after its first pose. States must come in time order
+    (a legged figure's gait integrates them).
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, mocap_ids: np.ndarray, z_center_m: float) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        mocap_ids: np.ndarray,
+        person_geoms: np.ndarray,
+        figure: Figure,
+    ) -> None:
         ids = np.asarray(mocap_ids)
         if ids.ndim != 1 or (ids.size and not np.issubdtype(ids.dtype, np.integer)):
             raise ValueError(f"PeopleBodies: mocap_ids must be a (P,) integer array, got {ids.dtype} {ids.shape}")
@@ -338,29 +345,19 @@ class PeopleBodies:
             raise ValueError(f"PeopleBodies: mocap_ids must lie in [0, {model.nmocap}), got {ids.tolist()}")
         if np.unique(ids).size != ids.size:
             raise ValueError(f"PeopleBodies: mocap_ids must be distinct, got {ids.tolist()}")
-        if not math.isfinite(z_center_m):
-            raise ValueError(f"PeopleBodies: z_center_m must be finite, got {z_center_m!r}")
+        geoms_of = np.asarray(person_geoms, dtype=np.int64).reshape(ids.size, len(figure.parts))
         self._data = data
         self._model = model
+        self._figure = figure
         self._ids = ids.astype(np.int64)
+        self._limbs = geoms_of[:, list(figure.limbs)].reshape(-1)  # (P J,) person-major
         # each person's geoms in the people group (those the lidar sees; parked by an earlier episode of a
         # reused world) and whose they are
-        geoms, owner = [], []
-        for i, mocap in enumerate(ids):
-            body = int(np.flatnonzero(model.body_mocapid == mocap)[0])
-            first, count = int(model.body_geomadr[body]), int(model.body_geomnum[body])
-            mine = [
-                g
-                for g in range(first, first + count)
-                if model.geom_group[g] in (names.GROUP_PEOPLE, names.GROUP_PARKED)
-            ]
-            geoms += mine
-            owner += [i] * len(mine)
-        self._geoms, self._owner = np.array(geoms, dtype=np.int64), np.array(owner, dtype=np.int64)
+        scanned = np.isin(model.geom_group[geoms_of], (names.GROUP_PEOPLE, names.GROUP_PARKED))
+        self._geoms, self._owner = geoms_of[scanned], np.nonzero(scanned)[0]
         self._grouped: np.ndarray | None = None  # the visibility the model's groups were last set for
-        self._z = float(z_center_m)
         p = ids.size
-        self._offstage = np.concatenate([offstage_xy(p), np.full((p, 1), self._z)], axis=1)  # (P, 3)
+        self._offstage = np.concatenate([offstage_xy(p), np.zeros((p, 1))], axis=1)  # (P, 3)
         self._identity = np.tile([1.0, 0.0, 0.0, 0.0], (p, 1))  # (P, 4) w x y z
         # the world adds people's bodies one after another, so their mocap rows are usually one
         # block, written at every substep through a slice view rather than by fancy indexing
@@ -368,16 +365,30 @@ class PeopleBodies:
         self._rows = data.mocap_pos[ids[0] : ids[0] + p] if contiguous else None
         self._scratch = np.empty((p, 3))
 
-    def apply(self, state: PeopleState) -> None:
-        """Write state's poses into data.mocap_pos / data.mocap_quat (call mj_kinematics after)."""
+    def _place(self, state: PeopleState) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Body positions (P, 3) and quaternions (P, 4), parked people off stage, and the limbs' local
+        geom poses (P J, 3) and (P J, 4) (None without limbs)."""
         if state.xy.shape != (self._ids.size, 2):
-            raise ValueError(f"PeopleBodies.apply: state has {state.xy.shape[0]} people, bodies {self._ids.size}")
+            raise ValueError(f"PeopleBodies: state has {state.xy.shape[0]} people, bodies {self._ids.size}")
+        pose = self._figure.poses(state.t_s, state.xy, state.heading_rad, state.visible)
         vis = state.visible[:, None]
-        pos = np.concatenate([state.xy, np.full((self._ids.size, 1), self._z)], axis=1)
-        half = 0.5 * state.heading_rad
-        quat = np.stack([np.cos(half), np.zeros_like(half), np.zeros_like(half), np.sin(half)], axis=1)
-        self._data.mocap_pos[self._ids] = np.where(vis, pos, self._offstage)
-        self._data.mocap_quat[self._ids] = np.where(vis, quat, self._identity)
+        pos, quat = np.where(vis, pose.pos, self._offstage), np.where(vis, pose.quat, self._identity)
+        if pose.limb_pos is None:
+            return pos, quat, None, None
+        return pos, quat, pose.limb_pos.reshape(-1, 3), pose.limb_quat.reshape(-1, 4)
+
+    def _write_limbs(self, limb_pos: np.ndarray | None, limb_quat: np.ndarray | None) -> None:
+        if limb_pos is not None:
+            self._model.geom_pos[self._limbs] = limb_pos
+            self._model.geom_quat[self._limbs] = limb_quat
+
+    def apply(self, state: PeopleState) -> None:
+        """Write state's poses into data.mocap_pos / data.mocap_quat and the limbs' geom poses (call
+        mj_kinematics after)."""
+        pos, quat, limb_pos, limb_quat = self._place(state)
+        self._data.mocap_pos[self._ids] = pos
+        self._data.mocap_quat[self._ids] = quat
+        self._write_limbs(limb_pos, limb_quat)
         if self._grouped is None or not np.array_equal(self._grouped, state.visible):
             on = state.visible[self._owner]
             self._model.geom_group[self._geoms] = np.where(on, names.GROUP_PEOPLE, names.GROUP_PARKED)
@@ -387,24 +398,45 @@ class PeopleBodies:
         """Prepare `between` for one control interval, from `start` to `end`.
 
         Between two control steps people move linearly from their start to their end poses,
-        which is exact when the interval lies within one sample segment (the replay is linear
-        there). Someone who appears or leaves during the interval does so at its end.
+        which is exact for a capsule when the interval lies within one sample segment (the replay
+        is linear there); a legged figure also turns and swings its limbs from their start to their
+        end angles (normalised linear interpolation of the quaternions, linear of the limbs'
+        centres). Someone who appears or leaves during the interval does so at its end.
         """
-        z = np.full((self._ids.size, 1), self._z)
-        self._pos0 = np.where(start.visible[:, None], np.concatenate([start.xy, z], axis=1), self._offstage)
+        self._pos0, quat0, limb_pos0, limb_quat0 = self._place(start)
+        pos1, quat1, limb_pos1, limb_quat1 = self._place(end)
         both = (start.visible & end.visible)[:, None]
-        self._delta = np.where(both, np.concatenate([end.xy, z], axis=1), self._pos0) - self._pos0
+        self._delta = np.where(both, pos1, self._pos0) - self._pos0
+        if self._figure.swings:
+            self._quat0, self._quat_delta = quat0, np.where(both, _near(quat0, quat1), quat0) - quat0
+            self._limb_pos0, self._limb_pos_delta = limb_pos0, limb_pos1 - limb_pos0
+            self._limb_quat0, self._limb_quat_delta = limb_quat0, _near(limb_quat0, limb_quat1) - limb_quat0
         self._end = end
 
     def between(self, frac: float) -> None:
         """Place people a fraction `frac` in [0, 1] through the interval; at 1, exactly `end`."""
         if frac >= 1.0:
             self.apply(self._end)
-        elif self._rows is not None:
+            return
+        if self._rows is not None:
             np.multiply(self._delta, frac, out=self._scratch)
             np.add(self._pos0, self._scratch, out=self._rows)
         else:
             self._data.mocap_pos[self._ids] = self._pos0 + frac * self._delta
+        if self._figure.swings:
+            self._data.mocap_quat[self._ids] = _unit(self._quat0 + frac * self._quat_delta)
+            self._write_limbs(
+                self._limb_pos0 + frac * self._limb_pos_delta, _unit(self._limb_quat0 + frac * self._limb_quat_delta)
+            )
+
+
+def _near(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """q1, or -q1 where that is nearer q0 (the same turn, the short way round for interpolation)."""
+    return np.where(np.sum(q0 * q1, axis=1, keepdims=True) < 0, -q1, q1)
+
+
+def _unit(q: np.ndarray) -> np.ndarray:
+    return q / np.sqrt(np.sum(q * q, axis=1, keepdims=True))
 
 
 def replay_of(

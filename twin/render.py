@@ -37,6 +37,7 @@ import mujoco
 import numpy as np
 
 from twin import interrupts, names, outputs, overlays
+from twin.body import figure_of
 from twin.people import PeopleBodies, PeopleState
 from twin.scenario import Box, Cylinder, Scenario, Wall
 from twin.world import World
@@ -56,6 +57,7 @@ TOPDOWN_HALF_HEIGHT_M = 5.0  # the top-down view shows +-5 m around the robot ve
 TOPDOWN_CAMERA_HEIGHT_M = 20.0  # above everything in the scene; orthographic, so it sets no scale
 CHASE_DISTANCE_M, CHASE_ELEVATION_DEG, CHASE_AHEAD_M, CHASE_LOOKAT_Z_M = 7.5, -52.0, 1.5, 0.0
 GOLDEN_TURN = (math.sqrt(5.0) - 1.0) / 2.0  # hue step between consecutive ids (person_rgba)
+SKIN_RGBA = (0.93, 0.78, 0.65, 1.0)
 
 # Overlay budgets. Software GL pays per geom (a draw call each; capsules most), so polylines are
 # decimated and the scan thinned (benchmarks/render.py measures what overlays cost).
@@ -95,10 +97,15 @@ class VideoOptions:
             raise ValueError(f"crf must be in [0, 51], got {self.crf}")
 
 
-def person_rgba(ped_id: int) -> np.ndarray:
+def person_rgba(ped_id: int, cloth: str = "shirt") -> np.ndarray:
     """A person's colour from their dataset id: hues a golden-ratio turn apart (neighbouring ids look
-    different), muted so that the overlays stay readable. E.g. id 0: hue 0, (0.8, 0.36, 0.36, 1)."""
-    r, g, b = colorsys.hsv_to_rgb((ped_id * GOLDEN_TURN) % 1.0, 0.55, 0.8)
+    different), muted so that the overlays stay readable. E.g. id 0: hue 0, (0.8, 0.36, 0.36, 1).
+    `cloth` is the body part's (`twin.body.Part`): a shirt in that colour, trousers a darker shade of
+    it, skin the same for everyone."""
+    if cloth == "skin":
+        return np.array(SKIN_RGBA)
+    value = 0.8 if cloth == "shirt" else 0.4
+    r, g, b = colorsys.hsv_to_rgb((ped_id * GOLDEN_TURN) % 1.0, 0.55, value)
     return np.array([r, g, b, 1.0])
 
 
@@ -330,8 +337,9 @@ class SceneRenderer:
         ids = np.asarray(people_ids, dtype=np.int64)
         if len(ids) != len(world.person_geoms):
             raise ValueError(f"{len(ids)} people ids for {len(world.person_geoms)} people in the world")
-        for geom, ped_id in zip(world.person_geoms, ids):
-            model.geom_rgba[geom] = person_rgba(int(ped_id))
+        for geoms, ped_id in zip(world.person_geoms, ids):
+            for geom, part in zip(geoms, world.figure.parts):
+                model.geom_rgba[geom] = person_rgba(int(ped_id), part.cloth)
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, options.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, options.height)
         if options.camera == "topdown":
@@ -345,7 +353,9 @@ class SceneRenderer:
         self.renderer = mujoco.Renderer(model, options.height, options.width, max_geom=max(10000, self._max_geom))
         self.option = mujoco.MjvOption()  # groups 0-2 shown, robot collision geometry (3) hidden
         self.option.geomgroup[names.GROUP_OVERLAY] = 1 if options.overlays else 0
-        self._bodies = PeopleBodies(model, self.data, world.person_mocap, z_center_m=0.0)
+        self._bodies = PeopleBodies(
+            model, self.data, world.person_mocap, world.person_geoms, figure_of(scenario)
+        )  # its own gait
         self._people = people
         self._root_qpos = int(model.jnt_qposadr[model.body_jntadr[world.robot_root_body]])
         mujoco.mj_kinematics(model, self.data)

@@ -156,6 +156,13 @@ class People(_Model):
     offset: Pose2D = Field(default_factory=Pose2D, description="dataset frame -> world frame")
     exclude_ids: tuple[int, ...] = Field((), description="dataset ped ids not replayed")
     tangible: bool = Field(True, description="people push the robot; false: seen by the lidar, no contact forces")
+    body: Literal["legged", "capsule"] = Field(
+        "legged",
+        description=(
+            "legged: pelvis, torso, head, arms and legs, walking a gait driven by the replayed speed (the lidar "
+            "sees two legs); capsule: one capsule of radius_m (the paper's person; the bench runs it)"
+        ),
+    )
     radius_m: float = Field(PERSON_RADIUS_M, gt=0.05, le=1.0)
     height_m: float = Field(1.7, gt=0.2, le=2.5)
     tracking_range_m: float = Field(12.0, gt=0, description="people within this distance of the robot are observed")
@@ -350,19 +357,23 @@ class Scenario(_Model):
         return self.people.duration_s if self.people.duration_s is not None else self.timeout_s
 
     def canonical_json(self) -> str:
-        """The resolved scenario (defaults filled in) as canonical JSON, for hashing and logs."""
+        """The resolved scenario (defaults filled in) as canonical JSON, what logs hold."""
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    def sha256(self) -> str:
+        """The scenario's identity: the hash of its canonical JSON without the fields that came later
+        where they hold the value every scenario had before them, so a scenario that means what it
+        meant then keeps its hash (the regression goldens hold them): a start at rest, no `scene`,
+        capsule people."""
         doc = self.model_dump(mode="json")
         start = doc["robot"]["start"]
         if start["v_mps"] == 0 and start["w_radps"] == 0:
-            # a start at rest reads as it did before the start could carry a speed, so the hashes of
-            # existing scenarios (the regression goldens hold them) stay what they were
             del start["v_mps"], start["w_radps"]
-        if doc["scene"] is None:  # likewise a scenario without a scene (the field came later)
+        if doc["scene"] is None:
             del doc["scene"]
-        return json.dumps(doc, sort_keys=True, separators=(",", ":"))
-
-    def sha256(self) -> str:
-        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+        if doc["people"] is not None and doc["people"]["body"] == "capsule":
+            del doc["people"]["body"]
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
 def load(path: Path | str, overrides: dict[str, tuple[tuple[str, ...], Any]] | None = None) -> tuple[Scenario, Path]:

@@ -16,6 +16,7 @@ import numpy as np
 from dm_control import mjcf
 
 from twin import names
+from twin.body import CapsuleFigure, Figure, figure_of, lowest_z
 from twin.people import offstage_xy
 from twin.scenario import Box, Cylinder, FieldError, Scenario, Wall, memory_fix, require_resolved
 
@@ -33,8 +34,9 @@ class World:
     base_body: int
     lidar_site: int
     robot_geoms: np.ndarray  # (G_r,) geom ids of the robot
+    figure: Figure  # the people's bodies (twin.body) it was built with; a run poses them with a figure of its own
     person_mocap: np.ndarray  # (P,) mocap ids, in PeopleReplay.ids order
-    person_geoms: np.ndarray  # (P,) collision capsule geom ids
+    person_geoms: np.ndarray  # (P, G) collision geom ids, in the figure's `parts` order
     obstacle_geoms: np.ndarray  # (G_o,) static obstacle geom ids (floor excluded)
     floor_geom: int
 
@@ -75,9 +77,10 @@ def build(scenario: Scenario, people_count: int) -> World:
     arena.statistic.center = [center[0], center[1], 0.5]
     arena.statistic.extent = extent
     people = scenario.people
+    figure = figure_of(scenario)
     # compiled where PeopleBodies parks people who are not visible (they are placed every step)
     for i, park_xy in enumerate(offstage_xy(people_count)):
-        _add_person(arena, i, (float(park_xy[0]), float(park_xy[1])), people.radius_m, people.height_m, people.tangible)
+        _add_person(arena, i, (float(park_xy[0]), float(park_xy[1])), figure, people.tangible)
 
     xml = arena.to_xml_string()
     try:
@@ -96,6 +99,7 @@ def build(scenario: Scenario, people_count: int) -> World:
     # error we report, never a silent jump back to the start.
     model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)  # the start pose: where the lidar's plane lies
 
     def body(name: str) -> int:
         return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
@@ -109,7 +113,14 @@ def build(scenario: Scenario, people_count: int) -> World:
     robot_geoms = np.flatnonzero(np.isin(model.geom_bodyid, robot_bodies))
     person_bodies = np.array([body(names.person_body(i)) for i in range(people_count)], dtype=np.int64)
     person_mocap = model.body_mocapid[person_bodies].astype(np.int64) if people_count else np.zeros(0, np.int64)
-    person_geoms = np.array([geom(names.person_geom(i)) for i in range(people_count)], dtype=np.int64)
+    person_geoms = np.array(
+        [[geom(names.person_geom(i, part.name)) for part in figure.parts] for i in range(people_count)], dtype=np.int64
+    ).reshape(people_count, len(figure.parts))
+    # the compiler marks geoms whose frame it can take from the body's (the limbs hang unturned, so
+    # "same rotation"); the kinematics would then never turn them: limbs get the full transform
+    model.geom_sameframe[person_geoms[:, list(figure.limbs)]] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+    lidar_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.ROBOT_PREFIX + names.LIDAR_SITE)
+    _unscanned_above(model, person_geoms, figure, float(data.site_xpos[lidar_site][2]))
     n_obstacle_geoms = _count_obstacle_geoms(scenario)
     obstacle_geoms = np.array([geom(names.obstacle_geom(i)) for i in range(n_obstacle_geoms)], dtype=np.int64)
     floor = geom("floor")
@@ -119,13 +130,27 @@ def build(scenario: Scenario, people_count: int) -> World:
         xml=xml,
         robot_root_body=root_id,
         base_body=base_id,
-        lidar_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.ROBOT_PREFIX + names.LIDAR_SITE),
+        lidar_site=lidar_site,
         robot_geoms=robot_geoms,
+        figure=figure,
         person_mocap=person_mocap,
         person_geoms=person_geoms,
         obstacle_geoms=obstacle_geoms,
         floor_geom=floor,
     )
+
+
+# A person's part whose lowest point stays this far above the lidar's plane is left out of the rays
+# (names.GROUP_UNSCANNED): the plane reaches it only 12 m out with the robot pitched 0.5 deg, or 3 m
+# out at 1.9 deg. It saves bounding the upper body (torso, head, arms of a 1.7 m person, lowest
+# 0.78 m against the 0.637 m plane) for every beam; the legs, which the plane cuts, stay.
+SCAN_MARGIN_M = 0.1
+
+
+def _unscanned_above(model: mujoco.MjModel, person_geoms: np.ndarray, figure: Figure, scan_z: float) -> None:
+    for k, part in enumerate(figure.parts):
+        if lowest_z(part) > scan_z + SCAN_MARGIN_M:
+            model.geom_group[person_geoms[:, k]] = names.GROUP_UNSCANNED
 
 
 def _scene_bounds(scenario: Scenario) -> tuple[tuple[float, float], float]:
@@ -219,44 +244,49 @@ def _add_obstacles(arena: mjcf.RootElement, scenario: Scenario) -> None:
                 i += 1
 
 
-def _add_person(
-    arena: mjcf.RootElement, i: int, park_xy: tuple[float, float], radius: float, height: float, tangible: bool
-) -> None:
-    # Body origin on the floor below the person's centre; x along the walking direction.
-    person = arena.worldbody.add("body", name=names.person_body(i), mocap=True, pos=[park_xy[0], park_xy[1], 0.0])
+def _add_person(arena: mjcf.RootElement, i: int, park_xy: tuple[float, float], figure: Figure, tangible: bool) -> None:
+    # Body origin on the floor below the person's centre; x along the walking direction. The limbs are
+    # geoms of this one mocap body, compiled hanging straight down; PeopleBodies swings them.
     contact = 1 if tangible else 0
-    half = max(height / 2 - radius, 0.0)
-    person.add(
-        "geom",
-        name=names.person_geom(i),
-        type="capsule",
-        size=[radius, half],
-        pos=[0, 0, height / 2],
-        group=names.GROUP_PEOPLE,
-        contype=contact,
-        conaffinity=contact,
-        rgba=[0.25, 0.45, 0.75, 1.0],
-    )
-    # visual only: a head and a nose that shows the heading
-    person.add(
-        "geom",
-        type="sphere",
-        size=[0.11],
-        pos=[0, 0, height - 0.05],
-        group=names.GROUP_VISUAL,
-        contype=0,
-        conaffinity=0,
-        mass=0,
-        rgba=[0.93, 0.78, 0.65, 1.0],
-    )
-    person.add(
-        "geom",
-        type="box",
-        size=[0.06, 0.04, 0.03],
-        pos=[radius, 0, height - 0.35],
-        group=names.GROUP_VISUAL,
-        contype=0,
-        conaffinity=0,
-        mass=0,
-        rgba=[0.9, 0.9, 0.9, 1.0],
-    )
+    person = arena.worldbody.add("body", name=names.person_body(i), mocap=True, pos=[park_xy[0], park_xy[1], 0.0])
+    for part in figure.parts:
+        shape = {"type": "sphere", "size": [part.radius_m]}
+        if part.half_m > 0:
+            shape = {"type": "capsule", "size": [part.radius_m, part.half_m]}
+            if part.axis == "y":
+                shape["zaxis"] = [0, 1, 0]
+        person.add(
+            "geom",
+            name=names.person_geom(i, part.name),
+            pos=list(part.center),
+            group=names.GROUP_PEOPLE,
+            contype=contact,
+            conaffinity=contact,
+            rgba=[0.25, 0.45, 0.75, 1.0],
+            **shape,
+        )
+    if isinstance(figure, CapsuleFigure):
+        # visual only: a head and a nose that shows the heading
+        height, radius = figure.height_m, figure.radius_m
+        person.add(
+            "geom",
+            type="sphere",
+            size=[0.11],
+            pos=[0, 0, height - 0.05],
+            group=names.GROUP_VISUAL,
+            contype=0,
+            conaffinity=0,
+            mass=0,
+            rgba=[0.93, 0.78, 0.65, 1.0],
+        )
+        person.add(
+            "geom",
+            type="box",
+            size=[0.06, 0.04, 0.03],
+            pos=[radius, 0, height - 0.35],
+            group=names.GROUP_VISUAL,
+            contype=0,
+            conaffinity=0,
+            mass=0,
+            rgba=[0.9, 0.9, 0.9, 1.0],
+        )

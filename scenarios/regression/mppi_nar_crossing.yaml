@@ -6,5 +6,5 @@ version: 1
 name: mppi_nar_crossing
 timeout_s: 20.0
 goal: {x: 10.0, y: 0.0}
-people: {file: ../crowds/crossing.txt}
+people: {file: ../crowds/crossing.txt, body: capsule}
 planner: {name: mppi-nar}

@@ -5,5 +5,5 @@ timeout_s: 15.0
 robot:
   start: {x: 2.0, y: 7.0, yaw_rad: 0.0}
 goal: {x: 12.0, y: 7.0}
-people: {dataset: univ/test/students003.txt, start_s: 100.0, tangible: false}
+people: {dataset: univ/test/students003.txt, start_s: 100.0, tangible: false, body: capsule}
 planner: {name: dwa}

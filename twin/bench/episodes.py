@@ -152,6 +152,7 @@ def scenario(
             "start_s": (window.observed_end_frame - first_frame) / step * STEP_S,
             "exclude_ids": (take.ped_id,),
             "tangible": bool(tangible),
+            "body": "capsule",  # the paper's person (a disc for the lidar and the contacts), as Table 1 ran
         },
         "planner": {"name": planner, "params": dict(params)},
     }

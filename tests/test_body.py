@@ -1,0 +1,204 @@
+"""People's legged bodies: the gait formula by hand, the legs in MuJoCo, the lidar's two leg clusters,
+contacts against the body's geometry, and the replayed centre kept exact."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from tests.helpers import write_people, write_scenario
+from twin import body, names, scenario
+from twin.episode import Episode
+from twin.people import PeopleState
+
+H = 1.7  # the default height_m
+LEG_M = (0.530 - 0.039) * H  # hip joint to ankle, Winter's fractions: 0.8347 m
+HIP_Z = 0.530 * H  # 0.901 m
+HIP_Y = (0.191 / 2 - 0.040) * H  # a leg's axis from the midline: 0.09435 m
+V = 1.3  # m/s
+L = math.sqrt(60 * 0.0064 * V)  # step length: 0.70654 m
+
+
+def test_step_length_and_cadence_follow_the_walking_ratio() -> None:
+    # walking ratio 0.0064 m per step/min: at 1.3 m/s, L = sqrt(60 * 0.0064 * 1.3) = 0.70654 m and
+    # C = 60 * 1.3 / 0.70654 = 110.4 steps/min; L / C is the ratio at every speed
+    assert body.step_length_m(np.array(1.3)) == pytest.approx(0.706541, abs=1e-6)
+    assert body.cadence_steps_per_min(np.array(1.3)) == pytest.approx(110.39, abs=0.01)
+    v = np.array([0.5, 1.0, 1.5, 2.0])
+    np.testing.assert_allclose(body.step_length_m(v) / body.cadence_steps_per_min(v), 0.0064)
+    # standing (below 0.1 m/s): no step at all
+    assert body.step_length_m(np.array([0.0, 0.09])).tolist() == [0.0, 0.0]
+    assert body.cadence_steps_per_min(np.array([0.0])).tolist() == [0.0]
+
+
+def _episode(tmp_path: Path, figure: str = "legged") -> Episode:
+    # one person, on stage from t = 0; the tests pose them by hand
+    write_people(tmp_path, [(f, 1, 0.0, 5.0) for f in range(0, 200, 10)])
+    path = write_scenario(
+        tmp_path,
+        f"""
+        version: 1
+        name: legs
+        timeout_s: 1
+        goal: {{x: 1.0, y: 0.0}}
+        lidar: {{noise_sigma_m: 0.0}}
+        people: {{file: people.txt, tangible: false, body: {figure}}}
+    """,
+    )
+    sc, p = scenario.load(path)
+    return Episode.build(sc, p, None)
+
+
+def _walk(ep: Episode, start_xy: tuple[float, float], heading: float, distances: list[float]) -> None:
+    """Pose the one person walking at V from start_xy along heading, through the given distances."""
+    direction = np.array([math.cos(heading), math.sin(heading)])
+    for d in distances:
+        xy = np.array([start_xy]) + d * direction
+        ep.bodies.apply(PeopleState(d / V, xy, V * direction[None], np.array([heading]), np.array([True])))
+    mujoco.mj_forward(ep.world.model, ep.world.data)
+
+
+def _leg(ep: Episode, side: str) -> tuple[np.ndarray, np.ndarray]:
+    """A leg capsule's centre and axis (hip to ankle) in the world."""
+    g = ep.world.model.geom(names.person_geom(0, f"leg_{side}")).id
+    return ep.world.data.geom_xpos[g].copy(), -ep.world.data.geom_xmat[g].reshape(3, 3)[:, 2]
+
+
+def test_legs_follow_the_gait_formula(tmp_path: Path) -> None:
+    ep = _episode(tmp_path)
+    # person 0's phase starts at 0 and advances pi * d / L: a quarter stride (d = L / 2) is mid-stride,
+    # the left leg forward at asin(L / (2 * leg)) = 25.03 deg, the right one back as far
+    _walk(ep, (0.0, 0.0), 0.0, [0.0, L / 2])
+    theta = math.asin(L / (2 * LEG_M))
+    assert math.degrees(theta) == pytest.approx(25.03, abs=0.01)
+    for side, sign, y in (("l", 1.0, HIP_Y), ("r", -1.0, -HIP_Y)):
+        center, axis = _leg(ep, side)
+        np.testing.assert_allclose(axis, [sign * math.sin(theta), 0.0, -math.cos(theta)], atol=1e-12)
+        hip = np.array([L / 2, y, HIP_Z])
+        np.testing.assert_allclose(center, hip + LEG_M / 2 * axis, atol=1e-12)
+    # the ankles are one step length apart, as the formula defines it
+    ankles = [_leg(ep, s)[0] + LEG_M / 2 * _leg(ep, s)[1] for s in ("l", "r")]
+    assert ankles[0][0] - ankles[1][0] == pytest.approx(L, abs=1e-12)
+
+    # on along a heading of 90 deg, after 0.3 m more: phase pi/2 + pi * 0.3 / L; the swing is
+    # theta * sin(phase) about the body's lateral axis, which now points along -x
+    ep = _episode(tmp_path)
+    _walk(ep, (1.0, 2.0), math.pi / 2, [0.0, L / 2, L / 2 + 0.3])
+    swing = theta * math.sin(math.pi / 2 + math.pi * 0.3 / L)
+    center, axis = _leg(ep, "l")
+    np.testing.assert_allclose(axis, [0.0, math.sin(swing), -math.cos(swing)], atol=1e-12)
+    np.testing.assert_allclose(center[:2], [1.0 - HIP_Y, 2.0 + L / 2 + 0.3 + LEG_M / 2 * math.sin(swing)], atol=1e-12)
+
+    # standing still: legs straight down
+    ep = _episode(tmp_path)
+    ep.bodies.apply(PeopleState(0.0, np.array([[0.0, 0.0]]), np.zeros((1, 2)), np.zeros(1), np.array([True])))
+    ep.bodies.apply(PeopleState(0.5, np.array([[0.02, 0.0]]), np.zeros((1, 2)), np.zeros(1), np.array([True])))
+    mujoco.mj_forward(ep.world.model, ep.world.data)
+    np.testing.assert_allclose(_leg(ep, "l")[1], [0.0, 0.0, -1.0], atol=1e-12)
+
+
+def _clusters(ranges: np.ndarray, angles: np.ndarray, lidar_xy: np.ndarray, yaw: float) -> list[np.ndarray]:
+    """Returns grouped into clusters: consecutive beams with hits, split where neighbours are > 3 cm apart."""
+    hit = np.flatnonzero(np.isfinite(ranges))
+    world = yaw + math.pi + angles[hit]
+    pts = lidar_xy + ranges[hit, None] * np.stack([np.cos(world), np.sin(world)], axis=1)
+    clusters, current = [], [pts[0]]
+    for k in range(1, len(hit)):
+        if hit[k] == hit[k - 1] + 1 and np.linalg.norm(pts[k] - pts[k - 1]) < 0.03:
+            current.append(pts[k])
+        else:
+            clusters.append(np.array(current))
+            current = [pts[k]]
+    clusters.append(np.array(current))
+    return clusters
+
+
+def test_lidar_sees_two_legs_at_mid_stride_and_one_as_they_pass(tmp_path: Path) -> None:
+    ep = _episode(tmp_path)
+    m, d = ep.world.model, ep.world.data
+    mujoco.mj_forward(m, d)
+    lidar_xy = d.site_xpos[ep.world.lidar_site][:2].copy()
+    scan_z = d.site_xpos[ep.world.lidar_site][2]
+    assert scan_z == pytest.approx(0.637, abs=0.01)
+    # the person walks along +x, 2.5 m to the lidar's side: their legs swing across the line of sight
+    start = (lidar_xy[0] - L / 2, lidar_xy[1] + 2.5)
+    _walk(ep, start, 0.0, [0.0, L / 2])  # mid-stride, straight across from the lidar
+    mid = _clusters(ep.lidar.scan(), ep.lidar.angles_rad, lidar_xy, 0.0)
+    assert len(mid) == 2
+    # each cluster is a leg's section at the scan height, (hip_z - scan_z) tan(theta) = 0.123 m
+    # before or behind the hip; the surface facing the lidar lies a leg radius nearer
+    theta = math.asin(L / (2 * LEG_M))
+    offset = (HIP_Z - scan_z) * math.tan(theta)
+    xs = sorted(float(np.mean(c[:, 0])) for c in mid)
+    assert xs[1] - xs[0] == pytest.approx(2 * offset, abs=0.02)
+    ep2 = _episode(tmp_path)
+    _walk(ep2, (start[0] - L / 2, start[1]), 0.0, [0.0, L / 2, L])  # a step on, across: the legs pass
+    passing = _clusters(ep2.lidar.scan(), ep2.lidar.angles_rad, lidar_xy, 0.0)
+    assert len(passing) == 1
+    # one leg's width (2 x 0.068 m) seen, the other leg hidden behind it
+    width = np.ptp(passing[0][:, 0])
+    assert width == pytest.approx(2 * 0.040 * H, abs=0.03)
+    # and nothing else: every return lies on a leg's section at the scan height, an ellipse whose
+    # half-axes are the leg radius and the radius / cos(swing) along the walk
+    r = 0.040 * H
+    for episode, clusters, swing in ((ep, mid, theta), (ep2, passing, 0.0)):
+        sections = []
+        for side in ("l", "r"):
+            center, axis = _leg(episode, side)
+            sections.append((center + (scan_z - center[2]) / axis[2] * axis)[:2])
+        for c in clusters:
+            for p in c:
+                on = min(((p[0] - x) * math.cos(swing) / r) ** 2 + ((p[1] - y) / r) ** 2 for x, y in sections)
+                assert on == pytest.approx(1.0, abs=1e-6)
+
+
+def test_contact_is_the_bodys_geometry_not_a_disc(tmp_path: Path) -> None:
+    # behind the robot (which faces +x), facing it, the centre 0.30 m from the base centre: a 0.2 m
+    # capsule overlaps the 0.178 m chassis (contact below 0.3613 m, tests/test_metrics.py); a person
+    # standing upright keeps 0.30 - 0.178 - 0.068 = 0.054 m of air between their legs and it
+    here, seen = np.array([[-0.30, 0.0]]), np.array([True])
+    standing = PeopleState(0.0, here, np.zeros((1, 2)), np.zeros(1), seen)
+    for figure, touching in (("capsule", True), ("legged", False)):
+        ep = _episode(tmp_path, figure)
+        ep.bodies.apply(standing)
+        mujoco.mj_forward(ep.world.model, ep.world.data)
+        assert ep.metrics.touching(np.zeros(2), here, seen, ep.world.data).tolist() == [touching]
+    # the same place at mid-stride, walking toward it: the forward foot swings 0.35 m ahead, into it
+    ep = _episode(tmp_path)
+    _walk(ep, (-0.30 - L / 2, 0.0), 0.0, [0.0, L / 2])
+    assert ep.metrics.touching(np.zeros(2), here, seen, ep.world.data).tolist() == [True]
+
+
+def test_replayed_centre_stays_exact(tmp_path: Path) -> None:
+    # two people walking a zigzag (turns at every sample); the torso body, the person's centre, is
+    # the replayed position at every control step, to 1e-9 m
+    rows = []
+    for k in range(0, 30):
+        rows.append((10 * k, 1, 0.5 * k, 2.0 + 0.3 * (k % 2)))
+        rows.append((10 * k, 2, 8.0 - 0.45 * k, -1.5 - 0.2 * (k % 3)))
+    write_people(tmp_path, rows)
+    path = write_scenario(
+        tmp_path,
+        """
+        version: 1
+        name: centre
+        timeout_s: 5
+        goal: {x: 9.0, y: 0.0}
+        people: {file: people.txt, tangible: false}
+    """,
+    )
+    sc, p = scenario.load(path)
+    ep = Episode.build(sc, p, None)
+    torso = [ep.world.model.body(names.person_body(i)).id for i in range(2)]
+    worst = []
+
+    def check(view) -> None:
+        xy = view.world.data.xpos[torso][:, :2]
+        worst.append(float(np.max(np.abs(xy - ep.replay.state(view.t_s).xy))))
+
+    ep.run(step_observers=(check,))
+    assert len(worst) == 51 and max(worst) <= 1e-9
