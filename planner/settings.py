@@ -757,11 +757,11 @@ PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
     "mppi-nar-st": ("mppi", {"predictor": "nar", "predictor_params": {"stochastic": True}, "critics": _NAR_CRITICS}),
     "cem-nar": ("cem", {"predictor": "nar", "critics": _NAR_CRITICS}),
     "cem-niar": ("cem", {"predictor": "niar", "critics": {"imitation": _ON}}),
-    # goal weight 3 as the NAR presets, for the same NAR density of the plan (tuning log c10, t5)
+    # goal weight 3 as the NAR presets, for the same NAR density of the plan (tuning log c10, t5; c11, t6)
     "cem-hybrid": ("cem", {"predictor": "hybrid", "critics": {"imitation": _ON, "goal": _GOAL}}),
     "cem-hybrid-st": (
         "cem",
-        {"predictor": "hybrid", "predictor_params": {"stochastic": True}, "critics": {"imitation": _ON}},
+        {"predictor": "hybrid", "predictor_params": {"stochastic": True}, "critics": {"imitation": _ON, "goal": _GOAL}},
     ),
     # CEM over the hybrid model's latent space (the paper's CEM-Hybrid-L)
     "cem-hybrid-l": ("cem", {"predictor": "hybrid", "space": "latent", "critics": {"imitation": _ON}}),
