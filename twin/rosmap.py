@@ -161,8 +161,8 @@ def boxes(rmap: RosMap) -> list[tuple[tuple[float, float], tuple[float, float], 
             open_runs.setdefault(run, r)
     if len(rects) > MAX_BOXES:
         raise MapError(
-            f"the map's occupied cells make {len(rects)} boxes, more than {MAX_BOXES}; use a coarser map "
-            "(each box is a geom every lidar ray is tested against)"
+            f"the occupied cells make {len(rects)} boxes, more than {MAX_BOXES}; use coarser cells (a map's "
+            "resolution, a mesh's cell_m): each box is a geom every lidar ray is tested against"
         )
     c, s = math.cos(rmap.origin_yaw_rad), math.sin(rmap.origin_yaw_rad)
     ox, oy = rmap.origin_xy

@@ -261,8 +261,32 @@ class MapFile(_Model):
     height_m: float = Field(1.0, gt=0)
 
 
-Obstacle = Annotated[Box | Cylinder | Wall | MapFile, Field(discriminator="type")]
-_OBSTACLE_TAGS = ("box", "cylinder", "wall", "map")
+class MeshFile(_Model):
+    """A mesh (STL, OBJ, PLY, ... through trimesh): its footprint becomes boxes when the episode is
+    built (`twin.meshes`, through `twin.scenes.resolve`)."""
+
+    type: Literal["mesh"]
+    file: str = Field(description="the mesh file, relative to this scenario file; its units are metres times scale")
+    scale: float = Field(1.0, gt=0, le=1000.0, description="the vertices are multiplied by this")
+    pose: Pose2D = Field(default_factory=Pose2D, description="the mesh frame in the world: yawed, then moved")
+    slice_heights_m: tuple[float, ...] = Field(
+        (0.1, 0.5, 1.0),
+        min_length=1,
+        max_length=20,
+        description="heights above the mesh's lowest point where it is cut; the sections' union is its footprint",
+    )
+    cell_m: float = Field(0.05, ge=0.01, le=1.0, description="the footprint's grid")
+
+    @field_validator("slice_heights_m")
+    @classmethod
+    def _heights(cls, value: tuple[float, ...]) -> tuple[float, ...]:
+        if any(not math.isfinite(h) or h < 0 for h in value):
+            raise ValueError(f"slice heights must be finite and >= 0 m, got {list(value)}")
+        return value
+
+
+Obstacle = Annotated[Box | Cylinder | Wall | MapFile | MeshFile, Field(discriminator="type")]
+_OBSTACLE_TAGS = ("box", "cylinder", "wall", "map", "mesh")
 
 
 class Lidar(_Model):
@@ -484,7 +508,7 @@ def goal_problems(sc: Scenario, obstacles: tuple[Obstacle, ...], source: str) ->
     in (or that close outside) one is out of reach once no point within the tolerance is clear."""
     goal, clear, problems = sc.goal, chassis_radius_m(), []
     for i, o in enumerate(obstacles):
-        if isinstance(o, MapFile):  # its cells are checked as boxes once the map is read (twin.scenes)
+        if isinstance(o, MapFile | MeshFile):  # checked as boxes once the file is read (twin.scenes)
             continue
         depth = _depth(o, goal.x, goal.y)
         if depth + clear > goal.tolerance_m:
@@ -498,8 +522,9 @@ def goal_problems(sc: Scenario, obstacles: tuple[Obstacle, ...], source: str) ->
 
 
 def names_files(sc: Scenario) -> bool:
-    """True where `sc` still names obstacles in files (`scene`, `{type: map}`) for `twin.scenes.resolve`."""
-    return sc.scene is not None or any(isinstance(o, MapFile) for o in sc.obstacles)
+    """True where `sc` still names obstacles in files (`scene`, `{type: map}`, `{type: mesh}`) for
+    `twin.scenes.resolve`."""
+    return sc.scene is not None or any(isinstance(o, MapFile | MeshFile) for o in sc.obstacles)
 
 
 def require_resolved(sc: Scenario, what: str) -> None:
@@ -559,7 +584,7 @@ def _describe(doc: yamlsrc.Located, err: dict[str, Any], overrides: dict | None 
     elif kind == "missing":
         message = "required field is missing"
     elif kind == "union_tag_invalid" or kind == "union_tag_not_found":
-        message = "obstacle 'type' must be one of box, cylinder, wall, map"
+        message = "obstacle 'type' must be one of box, cylinder, wall, map, mesh"
     elif file_loc == ("version",):
         message = (
             f"must be {SCHEMA_VERSION}, written as an integer (the schema version of this file), got {err['input']!r}"

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from planner.tracks import DatasetError, TrackSet, read_tracks
-from twin import rosmap, staticmap
+from twin import meshes, rosmap, staticmap
 from twin.people import dataset_to_world
 from twin.scenario import (
     Box,
@@ -51,6 +51,7 @@ from twin.scenario import (
     DataDirError,
     FieldError,
     MapFile,
+    MeshFile,
     Pose2D,
     Scenario,
     ScenarioError,
@@ -274,20 +275,27 @@ def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> S
     problems: list[str] = []  # the goal against what each file adds
     where = f"{locate(scenario_path, ('goal',))}: goal"
     for i, o in enumerate(scenario.obstacles):
-        if not isinstance(o, MapFile):
+        if not isinstance(o, MapFile | MeshFile):
             obstacles.append(o)
             sources.append(("obstacles", str(i)))
             continue
         try:
-            cells = rosmap.boxes(rosmap.read(scenario_path.parent / o.file))
-        except rosmap.MapError as e:
+            if isinstance(o, MapFile):
+                cells, height, kind = rosmap.boxes(rosmap.read(scenario_path.parent / o.file)), o.height_m, "map"
+            else:
+                p = o.pose
+                cells, height = meshes.obstacle_boxes(
+                    scenario_path.parent / o.file, o.scale, p.x, p.y, p.yaw_rad, o.slice_heights_m, o.cell_m
+                )
+                kind = "mesh"
+        except (rosmap.MapError, meshes.MeshError) as e:
             raise ScenarioError(
                 [f"{locate(scenario_path, ('obstacles', i, 'file'))}: obstacles.{i}.file: {e}"]
             ) from None
-        boxes = tuple(Box(type="box", center=c, size=size, yaw_rad=yaw, height_m=o.height_m) for c, size, yaw in cells)
+        boxes = tuple(Box(type="box", center=c, size=size, yaw_rad=yaw, height_m=height) for c, size, yaw in cells)
         obstacles.extend(boxes)
         sources.extend([("obstacles", str(i))] * len(boxes))
-        problems += [f"{where}: {p}" for p in goal_problems(scenario, boxes, f"obstacles.{i} (map {o.file}), box")]
+        problems += [f"{where}: {p}" for p in goal_problems(scenario, boxes, f"obstacles.{i} ({kind} {o.file}), box")]
     if scenario.scene is not None:
         added = _scene_obstacles(scenario, scenario_path, data_dir)
         obstacles.extend(added)
