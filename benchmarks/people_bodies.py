@@ -1,11 +1,13 @@
 """People's bodies: the episode loop with legged people against capsules, for 10, 40 and 100 people.
 
 Prints one JSON object. Each crowd walks circles around the robot (radii 2-9 m, 1.0-1.5 m/s, so every
-person is on stage, inside the lidar's range and moving: the gait runs for all of them), people
-intangible, with a planner that always commands the same (the twin's own loop cost: physics, people,
-lidar, observation, metrics). For each count, the loop's median wall time over repeats with
-`people.body: capsule` and with `legged`, run alternately in one process, and their ratio (the issue's
-goal: at most 1.5x); also the lidar scan's median time for each. Run: `.venv/bin/python benchmarks/people_bodies.py`.
+person is on stage, inside the lidar's range and moving: the gait runs for all of them), with a robot
+that stands at the centre (nobody touches it: the twin's own loop cost, physics, people, lidar,
+observation, metrics, without contacts). For each count and each of `tangible: true` (the default:
+people are placed at every physics substep and collide) and `false` (placed at control steps), the
+loop's median wall time over repeats with `people.body: capsule` and with `legged`, run alternately in
+one process, and their ratio (the issue's goal: at most 1.5x); also the lidar scan's median time for
+each. Run: `.venv/bin/python benchmarks/people_bodies.py`.
 """
 
 from __future__ import annotations
@@ -35,19 +37,19 @@ SIM_S = 10.0
 COUNTS = (10, 40, 100)
 
 
-class Idle:
-    """A planner that always commands the same: isolates the twin's own loop cost."""
+class Still:
+    """A planner that keeps the robot standing: isolates the twin's own loop cost."""
 
-    name = "idle"
+    name = "still"
 
     def reset(self, seed: int) -> None:
         pass
 
     def plan(self, obs: papi.Observation) -> tuple[papi.Command, papi.PlanInfo]:
-        return papi.Command(0.2, 0.1), papi.PlanInfo()
+        return papi.Command(0.0, 0.0), papi.PlanInfo()
 
 
-def _crowd(tmp: Path, n_people: int, body: str) -> Path:
+def _crowd(tmp: Path, n_people: int, body: str, tangible: bool) -> Path:
     rng = np.random.default_rng(n_people)
     radius = rng.uniform(2.0, 9.0, n_people)
     omega = rng.uniform(1.0, 1.5, n_people) / radius * rng.choice([-1.0, 1.0], n_people)
@@ -58,13 +60,13 @@ def _crowd(tmp: Path, n_people: int, body: str) -> Path:
         for i in range(n_people):
             rows.append(f"{10 * k:.1f}\t{i + 1:.1f}\t{radius[i] * np.cos(a[i]):.3f}\t{radius[i] * np.sin(a[i]):.3f}\n")
     (tmp / f"walk{n_people}.txt").write_text("".join(rows))
-    path = tmp / f"walk{n_people}_{body}.yaml"
+    path = tmp / f"walk{n_people}_{body}_{tangible}.yaml"
     path.write_text(f"""
 version: 1
 name: bench
 timeout_s: {SIM_S}
 goal: {{x: 100.0, y: 0.0}}
-people: {{file: walk{n_people}.txt, tangible: false, body: {body}}}
+people: {{file: walk{n_people}.txt, tangible: {str(tangible).lower()}, body: {body}}}
 """)
     return path
 
@@ -72,7 +74,7 @@ people: {{file: walk{n_people}.txt, tangible: false, body: {body}}}
 def _episode(path: Path) -> Episode:
     sc, p = scenario.load(path)
     ep = Episode.build(sc, p, None)
-    ep.planner = Idle()
+    ep.planner = Still()
     return ep
 
 
@@ -98,25 +100,27 @@ def main() -> None:
         "sim_s": SIM_S,
     }
     with tempfile.TemporaryDirectory() as tmp:
-        for n in COUNTS:
-            paths = {body: _crowd(Path(tmp), n, body) for body in ("capsule", "legged")}
-            loop: dict[str, list[float]] = {"capsule": [], "legged": []}
-            for _ in range(REPEATS):
-                for body, path in paths.items():  # alternately, so drift in the machine hits both
-                    ep = _episode(path)
-                    t0 = time.perf_counter()
-                    ep.run()
-                    loop[body].append(time.perf_counter() - t0)
-            capsule, legged = statistics.median(loop["capsule"]), statistics.median(loop["legged"])
-            out[f"{n}_people"] = {
-                "capsule_loop_s": capsule,
-                "legged_loop_s": legged,
-                "legged_over_capsule": legged / capsule,
-                "capsule_realtime_factor": SIM_S / capsule,
-                "legged_realtime_factor": SIM_S / legged,
-                "capsule_scan_ms": _scan_ms(paths["capsule"]),
-                "legged_scan_ms": _scan_ms(paths["legged"]),
-            }
+        for tangible in (True, False):
+            for n in COUNTS:
+                paths = {body: _crowd(Path(tmp), n, body, tangible) for body in ("capsule", "legged")}
+                loop: dict[str, list[float]] = {"capsule": [], "legged": []}
+                for _ in range(REPEATS):
+                    for body, path in paths.items():  # alternately, so drift in the machine hits both
+                        ep = _episode(path)
+                        t0 = time.perf_counter()
+                        metrics = ep.run().metrics
+                        loop[body].append(time.perf_counter() - t0)
+                        assert metrics["termination"] == "timeout" and not metrics["person_contact"], metrics
+                capsule, legged = statistics.median(loop["capsule"]), statistics.median(loop["legged"])
+                out[f"{n}_people{'' if tangible else '_intangible'}"] = {
+                    "capsule_loop_s": capsule,
+                    "legged_loop_s": legged,
+                    "legged_over_capsule": legged / capsule,
+                    "capsule_realtime_factor": SIM_S / capsule,
+                    "legged_realtime_factor": SIM_S / legged,
+                    "capsule_scan_ms": _scan_ms(paths["capsule"]),
+                    "legged_scan_ms": _scan_ms(paths["legged"]),
+                }
     print(json.dumps(out, indent=2))
 
 

@@ -35,7 +35,7 @@ def test_step_length_and_cadence_follow_the_walking_ratio() -> None:
     assert body.cadence_steps_per_min(np.array([0.0])).tolist() == [0.0]
 
 
-def _episode(tmp_path: Path, figure: str = "legged") -> Episode:
+def _episode(tmp_path: Path, figure: str = "legged", tangible: bool = False) -> Episode:
     # one person, on stage from t = 0; the tests pose them by hand
     write_people(tmp_path, [(f, 1, 0.0, 5.0) for f in range(0, 200, 10)])
     path = write_scenario(
@@ -46,7 +46,7 @@ def _episode(tmp_path: Path, figure: str = "legged") -> Episode:
         timeout_s: 1
         goal: {{x: 1.0, y: 0.0}}
         lidar: {{noise_sigma_m: 0.0}}
-        people: {{file: people.txt, tangible: false, body: {figure}}}
+        people: {{file: people.txt, tangible: {str(tangible).lower()}, body: {figure}}}
     """,
     )
     sc, p = scenario.load(path)
@@ -171,6 +171,16 @@ def test_contact_is_the_bodys_geometry_not_a_disc(tmp_path: Path) -> None:
     ep = _episode(tmp_path)
     _walk(ep, (-0.30 - L / 2, 0.0), 0.0, [0.0, L / 2])
     assert ep.metrics.touching(np.zeros(2), here, seen, ep.world.data).tolist() == [True]
+    # tangible, the physics has that contact too: the collision pass finds the swung leg, which lies
+    # outside the bounding volumes the compiler built around the leg hanging straight down
+    for centre in (-0.30, -0.45):
+        ep = _episode(tmp_path, tangible=True)
+        _walk(ep, (centre - L / 2, 0.0), 0.0, [0.0, L / 2])
+        d, m = ep.world.data, ep.world.model
+        legs = {m.geom(names.person_geom(0, side)).id for side in ("leg_l", "leg_r")}
+        robot = set(ep.world.robot_geoms.tolist())
+        pairs = {(int(c.geom1), int(c.geom2)) for c in d.contact[: d.ncon]}
+        assert any({a, b} & legs and {a, b} & robot for a, b in pairs), (centre, pairs)
 
 
 def test_replayed_centre_stays_exact(tmp_path: Path) -> None:
@@ -202,3 +212,50 @@ def test_replayed_centre_stays_exact(tmp_path: Path) -> None:
 
     ep.run(step_observers=(check,))
     assert len(worst) == 51 and max(worst) <= 1e-9
+
+
+def test_within_a_control_interval_the_body_turns_and_the_limbs_swing_halfway(tmp_path: Path) -> None:
+    # two states 0.1 s apart of a person walking at V along +x and turning from 0 to 0.2 rad; halfway
+    # through the interval the body stands at the midpoint, turned by the normalised mean of the two
+    # yaw quaternions (0.1 rad exactly: the two are symmetric about it), and each limb's geom pose is
+    # the normalised mean of its two quaternions, its centre the mean of its two centres
+    ep = _episode(tmp_path, tangible=True)
+    m, d = ep.world.model, ep.world.data
+    s0 = PeopleState(0.0, np.array([[0.0, 0.0]]), np.array([[V, 0.0]]), np.array([0.0]), np.array([True]))
+    s1 = PeopleState(0.1, np.array([[0.13, 0.0]]), np.array([[V, 0.0]]), np.array([0.2]), np.array([True]))
+    legs = [m.geom(names.person_geom(0, part)).id for part in ("leg_l", "leg_r", "arm_l", "arm_r")]
+    ep.bodies.apply(s0)
+    q0, c0 = m.geom_quat[legs].copy(), m.geom_pos[legs].copy()
+    body_q0 = d.mocap_quat[ep.world.person_mocap[0]].copy()
+    ep.bodies.apply(s1)
+    q1, c1 = m.geom_quat[legs].copy(), m.geom_pos[legs].copy()
+    body_q1 = d.mocap_quat[ep.world.person_mocap[0]].copy()
+    assert not np.allclose(q0, q1)  # the legs moved on (phase + pi * 0.13 / L)
+
+    ep = _episode(tmp_path, tangible=True)
+    m, d = ep.world.model, ep.world.data
+    ep.bodies.apply(s0)
+    ep.bodies.begin_interval(s0, s1)
+    ep.bodies.between(0.5)
+    np.testing.assert_allclose(d.mocap_pos[ep.world.person_mocap[0]], [0.065, 0.0, 0.0], atol=1e-15)
+    mean = (q0 + q1) / np.linalg.norm(q0 + q1, axis=1, keepdims=True)
+    np.testing.assert_allclose(m.geom_quat[legs], mean, atol=1e-15)
+    np.testing.assert_allclose(m.geom_pos[legs], (c0 + c1) / 2, atol=1e-15)
+    body = (body_q0 + body_q1) / np.linalg.norm(body_q0 + body_q1)
+    np.testing.assert_allclose(d.mocap_quat[ep.world.person_mocap[0]], body, atol=1e-15)
+    # the body's heading lags the motion's (0.25 s): after 0.1 s it has turned 0.2 (1 - exp(-0.4)) rad
+    yaw1 = 2 * math.atan2(body_q1[3], body_q1[0])
+    assert yaw1 == pytest.approx(0.2 * (1 - math.exp(-0.4)), abs=1e-12)
+    # at the end, exactly the end state's pose
+    ep.bodies.between(1.0)
+    np.testing.assert_array_equal(m.geom_quat[legs], q1)
+
+    # someone who comes on stage during the interval stays parked until its end
+    ep = _episode(tmp_path, tangible=True)
+    hidden = PeopleState(0.0, np.array([[0.0, 0.0]]), np.zeros((1, 2)), np.array([0.0]), np.array([False]))
+    ep.bodies.apply(hidden)
+    ep.bodies.begin_interval(hidden, s1)
+    ep.bodies.between(0.5)
+    assert ep.world.data.mocap_pos[ep.world.person_mocap[0]][0] > 1e3
+    ep.bodies.between(1.0)
+    np.testing.assert_allclose(ep.world.data.mocap_pos[ep.world.person_mocap[0]], [0.13, 0.0, 0.0])

@@ -111,7 +111,7 @@ def test_crowd_whose_geoms_overflow_the_collision_pass_names_the_setting(tmp_pat
     rows = [(f, i, 5 + 0.4 * (i % 30), 0.4 * (i // 30)) for f in (0, 10) for i in range(1, 1001)]
     write_people(tmp_path, sorted(rows))
     m = _run(tmp_path, "people: {file: people.txt, tangible: false}\nphysics: {memory_mb: 1}\n")
-    assert m["termination"] == "physics_error" and m["error"]["kind"] == "mj_stackAlloc"
+    assert m["termination"] == "physics_error" and m["error"]["kind"] == "out_of_memory"
     assert m["error"]["t_s"] == 0.0 and "out of memory" in m["error"]["message"]
     assert "physics.memory_mb" in m["error"]["fix"]
 

@@ -9,6 +9,7 @@ arrives at 0.8 s. A cylinder 0.25 m behind the lidar, nearer than range_min_m = 
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
@@ -368,6 +369,11 @@ def test_read_log_gives_the_step_records(run: Run) -> None:
     assert log.complete and len(log.steps) == N_STEPS
     assert log.summary == run.result.metrics
     assert log.scenario() == run.episode.scenario
+    # a log from before `people.body` (no such key in its JSON) replayed capsules, and reads so
+    old = json.loads(log.scenario_json)
+    assert old["people"]["body"] == run.episode.scenario.people.body
+    del old["people"]["body"]
+    assert dataclasses.replace(log, scenario_json=json.dumps(old)).scenario().people.body == "capsule"
     assert log.people_ids.tolist() == [1, 2, 3]
     assert log.scan_angles_rad.shape == (360,)
     assert np.allclose(log.scan_angles_rad, run.episode.lidar.angles_rad)

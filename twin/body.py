@@ -52,6 +52,8 @@ MAX_SWING_SIN = 0.6  # a leg swings at most asin(0.6) = 37 deg from vertical: a 
 ARM_SWING_RATIO = 0.6  # an arm's swing angle against its leg's (a choice: it reads as a relaxed walk)
 HEADING_LAG_S = 0.25  # the body turns toward the motion direction with this time constant
 
+SKIN_RGBA = (0.93, 0.78, 0.65, 1.0)  # a head's colour, everyone's (a capsule's visual head too)
+
 # Winter 2009, Fig. 4.1 (module docstring), fractions of the height
 SHOULDER_Z, WRIST_Z, HIP_Z, ANKLE_Z = 0.818, 0.485, 0.530, 0.039
 SHOULDER_WIDTH, HIP_WIDTH = 0.259, 0.191
@@ -121,8 +123,7 @@ def _body_pose(xy: np.ndarray, heading: np.ndarray) -> tuple[np.ndarray, np.ndar
 class CapsuleFigure:
     """One capsule per person (the paper's person: a disc of `radius_m` for the lidar and contacts)."""
 
-    limbs: tuple[int, ...] = ()
-    swings = False  # the pose within a control interval only translates (the body turns at its end)
+    limbs: tuple[int, ...] = ()  # none: within a control interval the body only translates (it turns at the end)
 
     def __init__(self, radius_m: float, height_m: float) -> None:
         self.radius_m, self.height_m = float(radius_m), float(height_m)
@@ -142,8 +143,9 @@ class LeggedFigure:
     who comes on stage starts standing upright, facing the motion, with a phase of their own.
     """
 
-    limbs = (3, 4, 5, 6)  # parts that swing: leg_l, leg_r, arm_l, arm_r
-    swings = True  # the body turns and the limbs swing within a control interval: quaternions interpolated
+    # parts that swing: leg_l, leg_r, arm_l, arm_r; within a control interval the body turns and the
+    # limbs swing (their quaternions are interpolated)
+    limbs = (3, 4, 5, 6)
 
     def __init__(self, radius_m: float, height_m: float) -> None:
         h = float(height_m)

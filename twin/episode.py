@@ -221,7 +221,7 @@ class Episode:
             if "out of memory" not in str(e):
                 raise
             failure = Failure(
-                "mj_stackAlloc",
+                "out_of_memory",
                 t,
                 step,
                 f"MuJoCo ran out of memory: {str(e).splitlines()[0]}",

@@ -79,8 +79,12 @@ class LogContents:
     message_counts: dict[str, int]  # topic -> messages read
 
     def scenario(self) -> Scenario:
-        """The scenario the run used (validated again from the stored canonical JSON)."""
-        return Scenario.model_validate_json(self.scenario_json)
+        """The scenario the run used (validated again from the stored canonical JSON). A log written
+        before `people.body` existed replayed capsules, which the field's default no longer is."""
+        doc = json.loads(self.scenario_json)
+        if doc.get("people") is not None and "body" not in doc["people"]:
+            doc["people"]["body"] = "capsule"
+        return Scenario.model_validate_json(json.dumps(doc))
 
 
 class LogError(ValueError):

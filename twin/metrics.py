@@ -3,9 +3,10 @@
 Two kinds of collision are reported, because they answer different questions:
 - the paper's centre-distance collisions (Moder, Adhisaputra, Pauli, "Navigating the Human Maze",
   Results: coll<0.21 m and coll<0.31 m), `collision_021` / `collision_031`: the robot's centre
-  came within 0.21 m / 0.31 m of a person's centre (comparable with the literature; reachable only
-  when people are intangible, since bodies in contact stay 0.36-0.42 m apart, by direction);
-- physical contact, `person_contact`: a robot collision geom touches a person's capsule, by the
+  came within 0.21 m / 0.31 m of a person's centre (comparable with the literature when people are
+  intangible: tangible capsules in contact stay 0.36-0.42 m apart, by direction, legged bodies
+  about 0.25 m or more);
+- physical contact, `person_contact`: a robot collision geom touches a person's body, by the
   exact geometry (`mj_geomDistance` <= 0, whether or not people are tangible) or a MuJoCo contact.
   The robot's footprint radius (the farthest reach of its collision geoms, 0.227 m for the
   LoCoBot with the arm box in front) only preselects the people close enough to check: a centre

@@ -350,7 +350,6 @@ class PeopleBodies:
         self._model = model
         self._figure = figure
         self._ids = ids.astype(np.int64)
-        self._limbs = geoms_of[:, list(figure.limbs)].reshape(-1)  # (P J,) person-major
         # each person's geoms in the people group (those the lidar sees; parked by an earlier episode of a
         # reused world) and whose they are
         scanned = np.isin(model.geom_group[geoms_of], (names.GROUP_PEOPLE, names.GROUP_PARKED))
@@ -359,11 +358,16 @@ class PeopleBodies:
         p = ids.size
         self._offstage = np.concatenate([offstage_xy(p), np.zeros((p, 1))], axis=1)  # (P, 3)
         self._identity = np.tile([1.0, 0.0, 0.0, 0.0], (p, 1))  # (P, 4) w x y z
-        # the world adds people's bodies one after another, so their mocap rows are usually one
-        # block, written at every substep through a slice view rather than by fancy indexing
-        contiguous = p > 0 and np.array_equal(ids, np.arange(ids[0], ids[0] + p))
-        self._rows = data.mocap_pos[ids[0] : ids[0] + p] if contiguous else None
+        # rows written at every substep, through views where they are evenly laid out (the world adds
+        # people one after another) rather than by fancy indexing
+        self._body_pos = _Rows(data.mocap_pos, self._ids[:, None])
+        self._body_quat = _Rows(data.mocap_quat, self._ids[:, None])
+        limbs = geoms_of[:, list(figure.limbs)]
+        self._limb_pos, self._limb_quat = _Rows(model.geom_pos, limbs), _Rows(model.geom_quat, limbs)
         self._scratch = np.empty((p, 3))
+        n_quat = p * (1 + len(figure.limbs))
+        self._quat_scratch, self._norm_scratch = np.empty((n_quat, 4)), np.empty((n_quat, 1))
+        self._limb_scratch = np.empty((p * len(figure.limbs), 3))
 
     def _place(self, state: PeopleState) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Body positions (P, 3) and quaternions (P, 4), parked people off stage, and the limbs' local
@@ -379,8 +383,8 @@ class PeopleBodies:
 
     def _write_limbs(self, limb_pos: np.ndarray | None, limb_quat: np.ndarray | None) -> None:
         if limb_pos is not None:
-            self._model.geom_pos[self._limbs] = limb_pos
-            self._model.geom_quat[self._limbs] = limb_quat
+            self._limb_pos.write(limb_pos)
+            self._limb_quat.write(limb_quat)
 
     def apply(self, state: PeopleState) -> None:
         """Write state's poses into data.mocap_pos / data.mocap_quat and the limbs' geom poses (call
@@ -407,10 +411,14 @@ class PeopleBodies:
         pos1, quat1, limb_pos1, limb_quat1 = self._place(end)
         both = (start.visible & end.visible)[:, None]
         self._delta = np.where(both, pos1, self._pos0) - self._pos0
-        if self._figure.swings:
-            self._quat0, self._quat_delta = quat0, np.where(both, _near(quat0, quat1), quat0) - quat0
+        if self._figure.limbs:
+            # the body's and the limbs' quaternions, interpolated together: (P + P J, 4)
+            self._quat0 = np.concatenate([quat0, limb_quat0])
+            self._quat_delta = (
+                np.concatenate([np.where(both, _near(quat0, quat1), quat0), _near(limb_quat0, limb_quat1)])
+                - self._quat0
+            )
             self._limb_pos0, self._limb_pos_delta = limb_pos0, limb_pos1 - limb_pos0
-            self._limb_quat0, self._limb_quat_delta = limb_quat0, _near(limb_quat0, limb_quat1) - limb_quat0
         self._end = end
 
     def between(self, frac: float) -> None:
@@ -418,16 +426,44 @@ class PeopleBodies:
         if frac >= 1.0:
             self.apply(self._end)
             return
-        if self._rows is not None:
-            np.multiply(self._delta, frac, out=self._scratch)
-            np.add(self._pos0, self._scratch, out=self._rows)
-        else:
-            self._data.mocap_pos[self._ids] = self._pos0 + frac * self._delta
-        if self._figure.swings:
-            self._data.mocap_quat[self._ids] = _unit(self._quat0 + frac * self._quat_delta)
-            self._write_limbs(
-                self._limb_pos0 + frac * self._limb_pos_delta, _unit(self._limb_quat0 + frac * self._limb_quat_delta)
+        np.multiply(self._delta, frac, out=self._scratch)
+        np.add(self._pos0, self._scratch, out=self._scratch)
+        self._body_pos.write(self._scratch)
+        if self._figure.limbs:
+            q, norm = self._quat_scratch, self._norm_scratch
+            np.multiply(self._quat_delta, frac, out=q)
+            np.add(self._quat0, q, out=q)
+            np.sqrt(np.einsum("ij,ij->i", q, q)[:, None], out=norm)
+            np.divide(q, norm, out=q)
+            p = self._ids.size
+            self._body_quat.write(q[:p])
+            np.multiply(self._limb_pos_delta, frac, out=self._limb_scratch)
+            np.add(self._limb_pos0, self._limb_scratch, out=self._limb_scratch)
+            self._write_limbs(self._limb_scratch, q[p:])
+
+
+class _Rows:
+    """Rows of a MuJoCo array, (P, J) of them, written as one (P J, k) block: through a strided view
+    when they lie evenly (person i's J rows at first + i * stride .. + J - 1), else by index."""
+
+    def __init__(self, array: np.ndarray, rows: np.ndarray) -> None:
+        self._array, self._index, self._view = array, rows.reshape(-1), None
+        p, j = rows.shape
+        if p == 0 or j == 0:
+            return
+        first = int(rows[0, 0])
+        stride = int(rows[1, 0] - first) if p > 1 else j
+        if stride >= j and np.array_equal(rows, first + stride * np.arange(p)[:, None] + np.arange(j)):
+            row, item = array.strides
+            self._view = np.lib.stride_tricks.as_strided(
+                array[first:], shape=(p, j, array.shape[1]), strides=(stride * row, row, item)
             )
+
+    def write(self, values: np.ndarray) -> None:
+        if self._view is not None:
+            self._view[...] = values.reshape(self._view.shape)
+        else:
+            self._array[self._index] = values
 
 
 def _near(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:

@@ -37,7 +37,7 @@ import mujoco
 import numpy as np
 
 from twin import interrupts, names, outputs, overlays
-from twin.body import figure_of
+from twin.body import SKIN_RGBA, figure_of
 from twin.people import PeopleBodies, PeopleState
 from twin.scenario import Box, Cylinder, Scenario, Wall
 from twin.world import World
@@ -57,7 +57,6 @@ TOPDOWN_HALF_HEIGHT_M = 5.0  # the top-down view shows +-5 m around the robot ve
 TOPDOWN_CAMERA_HEIGHT_M = 20.0  # above everything in the scene; orthographic, so it sets no scale
 CHASE_DISTANCE_M, CHASE_ELEVATION_DEG, CHASE_AHEAD_M, CHASE_LOOKAT_Z_M = 7.5, -52.0, 1.5, 0.0
 GOLDEN_TURN = (math.sqrt(5.0) - 1.0) / 2.0  # hue step between consecutive ids (person_rgba)
-SKIN_RGBA = (0.93, 0.78, 0.65, 1.0)
 
 # Overlay budgets. Software GL pays per geom (a draw call each; capsules most), so polylines are
 # decimated and the scan thinned (benchmarks/render.py measures what overlays cost).

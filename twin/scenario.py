@@ -163,7 +163,15 @@ class People(_Model):
             "sees two legs); capsule: one capsule of radius_m (the paper's person; the bench runs it)"
         ),
     )
-    radius_m: float = Field(PERSON_RADIUS_M, gt=0.05, le=1.0)
+    radius_m: float = Field(
+        PERSON_RADIUS_M,
+        gt=0.05,
+        le=1.0,
+        description=(
+            "a capsule person's radius, and the radius every planner is told; a legged body is shaped by "
+            "height_m alone (its swung foot reaches 0.35 m ahead at 1.3 m/s)"
+        ),
+    )
     height_m: float = Field(1.7, gt=0.2, le=2.5)
     tracking_range_m: float = Field(12.0, gt=0, description="people within this distance of the robot are observed")
     history_steps: int = Field(HISTORY_STEPS, ge=1, le=100, description="observed samples per person, the last one now")

@@ -16,7 +16,7 @@ import numpy as np
 from dm_control import mjcf
 
 from twin import names
-from twin.body import CapsuleFigure, Figure, figure_of, lowest_z
+from twin.body import SKIN_RGBA, CapsuleFigure, Figure, figure_of, lowest_z
 from twin.people import offstage_xy
 from twin.scenario import Box, Cylinder, FieldError, Scenario, Wall, memory_fix, require_resolved
 
@@ -116,9 +116,8 @@ def build(scenario: Scenario, people_count: int) -> World:
     person_geoms = np.array(
         [[geom(names.person_geom(i, part.name)) for part in figure.parts] for i in range(people_count)], dtype=np.int64
     ).reshape(people_count, len(figure.parts))
-    # the compiler marks geoms whose frame it can take from the body's (the limbs hang unturned, so
-    # "same rotation"); the kinematics would then never turn them: limbs get the full transform
-    model.geom_sameframe[person_geoms[:, list(figure.limbs)]] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+    if figure.limbs and people_count:
+        _let_limbs_swing(model, person_bodies, person_geoms, figure)
     lidar_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.ROBOT_PREFIX + names.LIDAR_SITE)
     _unscanned_above(model, person_geoms, figure, float(data.site_xpos[lidar_site][2]))
     n_obstacle_geoms = _count_obstacle_geoms(scenario)
@@ -145,6 +144,23 @@ def build(scenario: Scenario, people_count: int) -> World:
 # out at 1.9 deg. It saves bounding the upper body (torso, head, arms of a 1.7 m person, lowest
 # 0.78 m against the 0.637 m plane) for every beam; the legs, which the plane cuts, stay.
 SCAN_MARGIN_M = 0.1
+
+
+def _let_limbs_swing(model: mujoco.MjModel, bodies: np.ndarray, geoms: np.ndarray, figure: Figure) -> None:
+    """Make the compiled model follow limbs that PeopleBodies turns by their geom poses.
+
+    The compiler marks geoms whose frame it can take from the body's (the limbs hang unturned, so
+    "same rotation"); the kinematics would then never turn them: limbs get the full transform. And the
+    collision midphase tests a body's geoms through a bounding-volume tree compiled around the pose
+    they had (straight down), which a swung foot leaves (0.35 m ahead at 1.3 m/s): every node of a
+    person's tree becomes a cube around the body's centre of mass that holds any pose of the figure
+    (a cylinder of `reach_m` from the floor to the top of the head), whatever its inertial axes."""
+    model.geom_sameframe[geoms[:, list(figure.limbs)]] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
+    for body in bodies:
+        com = model.body_ipos[body]
+        half = float(np.hypot(figure.reach_m + np.hypot(com[0], com[1]), max(com[2], figure.height_m - com[2])))
+        adr, num = int(model.body_bvhadr[body]), int(model.body_bvhnum[body])
+        model.bvh_aabb[adr : adr + num] = [0.0, 0.0, 0.0, half, half, half]
 
 
 def _unscanned_above(model: mujoco.MjModel, person_geoms: np.ndarray, figure: Figure, scan_z: float) -> None:
@@ -277,7 +293,7 @@ def _add_person(arena: mjcf.RootElement, i: int, park_xy: tuple[float, float], f
             contype=0,
             conaffinity=0,
             mass=0,
-            rgba=[0.93, 0.78, 0.65, 1.0],
+            rgba=list(SKIN_RGBA),
         )
         person.add(
             "geom",

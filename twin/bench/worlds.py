@@ -35,7 +35,7 @@ class WorldCache:
         key = (
             people_count,
             scenario.physics.model_dump_json(),
-            None if p is None else (p.radius_m, p.height_m, p.tangible),
+            None if p is None else (p.radius_m, p.height_m, p.tangible, p.body),
         )
         world = self._worlds.get(key)
         if world is None:
