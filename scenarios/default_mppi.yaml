@@ -3,7 +3,7 @@
 # cross the robot's straight path; a few static obstacles stand beside it.
 # What you will see (seed 0, people with legs, the default body): MPPI reaches the goal at 16.4 s
 # (success true), closest person centre 0.57 m, no contact, path 9.7 m: faster and wider of people
-# than DWA (default.yaml, whose people are capsules).
+# than DWA (default.yaml).
 version: 1
 name: default_mppi
 description: LoCoBot crosses two flows of walking people to a goal 10 m ahead, planned by MPPI (constant velocity)

@@ -1,6 +1,6 @@
 # ZARA (UCY crowds_zara01): people walk along a shop front; the robot, with DWA, walks against the
 # flow. Needs the ETH/UCY data directory (--data-dir or TWIN_DATA).
-# What you will see (seed 0): the goal at 23.9 s, but people walking into the robot touch it
+# What you will see (seed 0): the goal at 24.9 s, but people walking into the robot touch it
 # (person_contact and collision_021 true, success false; closest centre 0.20 m): DWA, which scores
 # people as they stand, gives way too late to oncoming people.
 version: 1

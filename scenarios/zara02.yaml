@@ -1,8 +1,10 @@
 # ZARA (UCY crowds_zara02) with its shop front (`scene: zara2`, rebuilt from the data's originals/,
 # twin/scenes.py): the robot drives along the sidewalk beside the shops, where people stop at the
 # windows and walk both ways. Needs the ETH/UCY data directory (--data-dir or TWIN_DATA).
-# What you will see (seed 0): the goal at 28.2 s, but a person on the crowded sidewalk touches the robot
-# (person_contact true, success false; closest centre 0.34 m).
+# What you will see (seed 0): people on the crowded sidewalk walk into the robot and knock it over at
+# 17.5 s (termination tipped_over; closest centre 0.10 m): MPPI with constant-velocity people does not
+# keep clear of legs that swing 0.35 m ahead of their owners (with capsule people, body: capsule, it
+# reached the goal at 38.2 s with one touch).
 version: 1
 name: zara02
 description: LoCoBot drives along the ZARA shop front among the people on the sidewalk
