@@ -2,12 +2,12 @@
 
 Prints one JSON object. Each crowd walks circles around the robot (radii 2-9 m, 1.0-1.5 m/s, so every
 person is on stage, inside the lidar's range and moving: the gait runs for all of them), with a robot
-that stands at the centre (nobody touches it: the twin's own loop cost, physics, people, lidar,
-observation, metrics, without contacts). For each count and each of `tangible: true` (the default:
-people are placed at every physics substep and collide) and `false` (placed at control steps), the
-loop's median wall time over repeats with `people.body: capsule` and with `legged`, run alternately in
-one process, and their ratio (the issue's goal: at most 1.5x); also the lidar scan's median time for
-each. Run: `.venv/bin/python benchmarks/people_bodies.py`.
+that stands at the centre (the `constant` planner's default command, zero; nobody touches it): the
+twin's own loop cost, physics, people, lidar, observation, metrics, without contacts. For each count
+and each of `tangible: true` (the default: people are placed at every physics substep and collide)
+and `false` (placed at control steps), the loop's median wall time over repeats with `people.body:
+capsule` and with `legged`, run alternately in one process, and their ratio (the issue's goal: at
+most 1.5x); also the lidar scan's median time for each. Run: `.venv/bin/python benchmarks/people_bodies.py`.
 """
 
 from __future__ import annotations
@@ -28,25 +28,12 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-import planner.api as papi  # noqa: E402
 from twin import scenario  # noqa: E402
 from twin.episode import Episode  # noqa: E402
 
 REPEATS = 5
 SIM_S = 10.0
 COUNTS = (10, 40, 100)
-
-
-class Still:
-    """A planner that keeps the robot standing: isolates the twin's own loop cost."""
-
-    name = "still"
-
-    def reset(self, seed: int) -> None:
-        pass
-
-    def plan(self, obs: papi.Observation) -> tuple[papi.Command, papi.PlanInfo]:
-        return papi.Command(0.0, 0.0), papi.PlanInfo()
 
 
 def _crowd(tmp: Path, n_people: int, body: str, tangible: bool) -> Path:
@@ -67,15 +54,14 @@ name: bench
 timeout_s: {SIM_S}
 goal: {{x: 100.0, y: 0.0}}
 people: {{file: walk{n_people}.txt, tangible: {str(tangible).lower()}, body: {body}}}
+planner: {{name: constant}}
 """)
     return path
 
 
 def _episode(path: Path) -> Episode:
     sc, p = scenario.load(path)
-    ep = Episode.build(sc, p, None)
-    ep.planner = Still()
-    return ep
+    return Episode.build(sc, p, None)
 
 
 def _scan_ms(path: Path) -> float:
