@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from tests.helpers import require_data_dir
+from twin import scenes as scenes_mod
 from twin.bench import episodes, windows
 from twin.people import read_tracks
+from twin.scenario import Wall
 
 
 @pytest.fixture(scope="module")
@@ -155,3 +158,75 @@ def test_a_superposed_window_replays_every_recording_and_replaces_its_person() -
     assert 30036 not in ids and len({int(i) // 10_000 for i in ids}) >= 3
     result = be.episode.run()
     assert result.metrics["error"] is None
+
+
+def _ray_to_walls(origin: np.ndarray, angles: np.ndarray, walls) -> np.ndarray:
+    """(R,) distance along each 2D ray to the nearest wall segment, a box `thickness` wide and half a
+    thickness longer at each end (how the world builds walls); inf where a ray misses them all."""
+    d = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    best = np.full(len(angles), np.inf)
+    for wall in walls:
+        half_w = wall.thickness_m / 2
+        for a, b in zip(np.array(wall.points[:-1]), np.array(wall.points[1:])):
+            u = (b - a) / np.linalg.norm(b - a)
+            n = np.array([-u[1], u[0]])
+            half = np.array([np.linalg.norm(b - a) / 2 + half_w, half_w])
+            rel = origin - (a + b) / 2
+            o_local, d_local = np.array([rel @ u, rel @ n]), np.stack([d @ u, d @ n], axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):  # the slab method, axis by axis
+                t1, t2 = (-half - o_local) / d_local, (half - o_local) / d_local
+            near = np.nanmax(np.minimum(t1, t2), axis=1)
+            far = np.nanmin(np.maximum(t1, t2), axis=1)
+            hit = (near <= far) & (near > 0)
+            best = np.where(hit, np.minimum(best, near), best)
+    return best
+
+
+def test_a_scenes_window_replays_among_its_recordings_obstacles_and_the_lidar_sees_them() -> None:
+    # the same ZARA 01 pick on an empty floor (the tune split) and among the shop front and the car (scenes)
+    d = require_data_dir()
+    w = next(w for w in windows.split_windows(d, "scenes") if w.file == "zara1/test/crowds_zara01.txt")
+    ped = w.candidates[0]
+    bare = episodes.build(w, ped, "constant", {}, tangible=False, seed=5, data_dir=d, timeout_s=0.1)
+    among = episodes.build(w, ped, "constant", {}, tangible=False, seed=5, data_dir=d, timeout_s=0.1, scenes=True)
+    assert bare.scenario.scene is None and among.scenario.scene == "zara1"
+    loaded = scenes_mod.load("zara1", d).obstacles
+    assert among.episode.scenario.obstacles == loaded and bare.episode.scenario.obstacles == ()
+    walls = [o for o in loaded if o.type == "wall"]
+    assert len(among.episode.world.obstacle_geoms) == sum(len(w.points) - 1 for w in walls) + len(loaded) - len(walls)
+    seen = {}
+    for name, be in (("bare", bare), ("among", among)):
+        be.episode.run(step_observers=(lambda view, name=name: seen.setdefault(name, view.observation),))
+    a, b = seen["bare"], seen["among"]
+    assert np.array_equal(a.pose_world, b.pose_world)
+    # where a beam (at 0.637 m, below the 1 m walls) meets a wall well before anything the bare scan saw,
+    # it returns the wall's distance, worked out from the wall's geometry; elsewhere it is the bare scan's
+    x, y, yaw = b.pose_world
+    origin = (
+        np.array([x, y]) + np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]]) @ b.scan_origin_robot
+    )
+    wall_m = _ray_to_walls(origin, b.scan_angles_rad + yaw, walls)
+    in_range = wall_m < among.scenario.lidar.range_max_m - 0.1
+    nearer = in_range & (wall_m < a.scan_ranges_m - 0.1)
+    farther = wall_m > np.minimum(a.scan_ranges_m, among.scenario.lidar.range_max_m) + 0.1
+    assert nearer.sum() > 50  # the shop front fills part of the view
+    assert np.abs(b.scan_ranges_m[nearer] - wall_m[nearer]).max() < 0.05  # 5 sigma of the range noise
+    assert np.array_equal(b.scan_ranges_m[farther], a.scan_ranges_m[farther])  # same seed, same noise
+
+
+def test_a_goal_out_of_reach_among_the_obstacles_is_a_pick_that_cannot_start(monkeypatch) -> None:
+    # no pick of the shipped data has one (a person's goal is where they walked); a wall laid across the
+    # goal makes one: the row says so and nothing runs
+    from twin.bench import runner
+
+    d = require_data_dir()
+    w = next(w for w in windows.split_windows(d, "scenes") if w.file == "eth/test/biwi_eth.txt")
+    (job,) = [j for j in runner.jobs([w], [("constant", {})], seed=0, reps=1, split="scenes")]
+    goal = episodes.takeover(w, job.ped_id, windows.recording_tracks(d, w.file)).goal_xy
+    real = scenes_mod.load("eth", d)
+    wall = Wall(type="wall", points=((goal[0] - 1, goal[1]), (goal[0] + 1, goal[1])), thickness_m=1.0, height_m=1.0)
+    monkeypatch.setattr(scenes_mod, "load", lambda name, data_dir: dataclasses.replace(real, obstacles=(wall,)))
+    row = runner.run_job(job, d)
+    assert row["status"] == "cannot_start" and row["split"] == "scenes"
+    assert row["error"]["kind"] == "goal_in_obstacle" and "scene eth.0, a wall" in row["error"]["message"]
+    assert "success" not in row

@@ -51,6 +51,17 @@ def test_jobs_are_every_rep_window_and_planner(setup) -> None:
     assert jobs[0].episode_seed == jobs[1].episode_seed != jobs[4].episode_seed
     again = runner.jobs([jobs[0].window], PLANNERS, seed=7, reps=2, timeout_s=TIMEOUT_S)
     assert [j.episode_seed for j in again] == [j.episode_seed for j in jobs if j.window == jobs[0].window]
+    assert {j.split for j in jobs} == {"test"}  # the windows' files' split
+
+
+def test_a_window_run_in_two_splits_has_two_rows_with_one_seed() -> None:
+    # a ZARA window on an empty floor (tune) and among its obstacles (scenes): two episodes, two rows in
+    # one results file, the same picked person and noise, so the pair compares the obstacles alone
+    d = require_data_dir()
+    w = windows.split_windows(d, "scenes")[-1]
+    tune, among = (runner.jobs([w], [("constant", {})], seed=3, reps=1, split=s)[0] for s in ("tune", "scenes"))
+    assert runner.jobs([w], [("constant", {})], seed=3, reps=1)[0] == tune
+    assert tune.key != among.key and (tune.ped_id, tune.episode_seed) == (among.ped_id, among.episode_seed)
 
 
 def test_pool_rows_equal_for_one_and_two_workers_and_resume_has_no_duplicates(setup, tmp_path: Path) -> None:

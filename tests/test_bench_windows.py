@@ -14,6 +14,7 @@ from tests.helpers import require_data_dir, write_people
 from twin.bench.windows import (
     DENSE_TUNE_FILES,
     DENSE_TUNE_RECORDING,
+    SCENE_FILES,
     SPLITS,
     TUNE_FILES,
     UNIV_TEST_FILES,
@@ -140,12 +141,34 @@ def test_the_dense_tune_split_is_the_tune_recordings_superposed_pinned():
     assert digest(windows) == "1509fcf84fe568d114625b7b41327214f103d7c14d28f6311c878a51d9e75165"
 
 
-def test_every_window_file_has_one_split():
+def test_the_scenes_split_is_the_rebuilt_scenes_recordings_pinned():
+    # ETH, HOTEL and ZARA 01-02 under the tune rules (1 candidate), replayed among their obstacles; the
+    # ZARA windows are the tune split's own, so a pick can be compared with and without the obstacles
+    from twin.scenes import SCENES
+
+    data = require_data_dir()
+    windows = split_windows(data, "scenes")
+    assert SCENE_FILES == tuple(s.benchmark for s in SCENES.values())
+    assert SPLITS["scenes"].scenes and not any(SPLITS[s].scenes for s in ("test", "tune", "tune-dense"))
+    assert Counter(w.file for w in windows) == {
+        "eth/test/biwi_eth.txt": 19,
+        "hotel/test/biwi_hotel.txt": 3,
+        "zara1/test/crowds_zara01.txt": 28,
+        "zara2/test/crowds_zara02.txt": 32,
+    }
+    tune = split_windows(data, "tune")
+    assert [w for w in windows if w.file.startswith("zara")] == [w for w in tune if w.file in SCENE_FILES]
+    assert digest(windows) == "bed6096028a7c7402972d5bd722b05226333057c459f67ceafc4005df3eb0429"
+
+
+def test_every_window_file_has_a_split():
     assert {split_of(f) for f in UNIV_TEST_FILES} == {"test"}
     assert {split_of(f) for f in TUNE_FILES} == {"tune"}
     assert split_of(DENSE_TUNE_RECORDING) == "tune-dense"
+    # ETH and HOTEL are only in "scenes"; ZARA 01-02 in "tune" first (rows carry their own split)
+    assert [split_of(f) for f in SCENE_FILES] == ["scenes", "scenes", "tune", "tune"]
     with pytest.raises(ValueError, match="in no bench split"):
-        split_of("eth/test/biwi_eth.txt")
+        split_of("univ/train/students001_train.txt")
 
 
 def test_the_command_offers_the_splits_there_are():

@@ -34,3 +34,22 @@ def test_reused_worlds_give_the_fresh_worlds_episodes_bit_for_bit() -> None:
         assert a.metrics == b.metrics
     assert cache.compiled == 1
     assert len(w.candidates) >= 2
+
+
+def test_a_scenes_world_is_reused_with_its_obstacles_and_never_for_an_empty_floor() -> None:
+    d = require_data_dir()
+    w = next(w for w in windows.split_windows(d, "scenes") if len(w.candidates) >= 2)
+    cache = worlds.WorldCache()
+    for ped in w.candidates[:2]:
+        kw = dict(tangible=True, seed=2, data_dir=d, timeout_s=2.0, scenes=True)
+        fresh = episodes.build(w, ped, "constant", {"v_mps": 0.6}, **kw)
+        reused = episodes.build(w, ped, "constant", {"v_mps": 0.6}, world_factory=cache, **kw)
+        assert len(reused.episode.world.obstacle_geoms) > 0
+        a, b = fresh.episode.run(), reused.episode.run()
+        assert np.array_equal(a.final_state, b.final_state) and a.metrics == b.metrics
+    assert cache.compiled == 1
+    # the same window on an empty floor: another model, compiled anew
+    bare = episodes.build(
+        w, w.candidates[0], "constant", {}, tangible=True, seed=2, data_dir=d, timeout_s=0.1, world_factory=cache
+    )
+    assert cache.compiled == 2 and len(bare.episode.world.obstacle_geoms) == 0

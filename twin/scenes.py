@@ -89,6 +89,16 @@ SCENES: dict[str, SceneSource] = {
 }
 
 
+def scene_of(benchmark_file: str) -> str:
+    """The scene whose obstacles are in this benchmark file's frame (`SCENES`); ValueError for none."""
+    for name, source in SCENES.items():
+        if source.benchmark == benchmark_file:
+            return name
+    raise ValueError(
+        f"{benchmark_file!r} has no rebuilt scene (the scenes' files: {[s.benchmark for s in SCENES.values()]})"
+    )
+
+
 @dataclass(frozen=True)
 class Registration:
     """obsmat (originals' world frame) -> benchmark frame: x_b = A @ x_o + b, fitted on `samples` pairs."""

@@ -4,7 +4,7 @@
     planners:
       - name: mppi
       - {name: mppi, params: {samples: 200}}
-    split: test       # optional: test (the paper's 412 windows), tune or tune-dense
+    split: test       # optional: test (the paper's 412 windows), tune, tune-dense or scenes
     reps: 10          # optional, like the command's flags; a flag given on the command line wins
     windows: all      # or a whole number: a seeded subset
     seed: 0

@@ -1,12 +1,14 @@
 """`twin bench`: the paper's UNIV benchmark for one or more planners, resumable, on every core or on Ray.
 
-    twin bench [PLANNER ... | --file BENCH.yaml] [--split test|tune|tune-dense] [--reps 10] [--windows N|all] [--seed S]
-               [--workers N] [--ray ADDRESS|auto] [--out DIR] [--tangible] [--video-worst K] [--data-dir DIR]
+    twin bench [PLANNER ... | --file BENCH.yaml] [--split test|tune|tune-dense|scenes] [--reps 10] [--windows N|all]
+               [--seed S] [--workers N] [--ray ADDRESS|auto] [--out DIR] [--tangible] [--video-worst K] [--data-dir DIR]
                [--no-progress] [--schema]
 
 `--split tune` runs the same protocol on the recordings planners may be tuned on (ZARA, uni_examples;
 `twin.bench.windows.SPLITS`), never on the paper's test windows; `--split tune-dense` on those
-recordings replayed together, a crowd nearer the test's density.
+recordings replayed together, a crowd nearer the test's density. `--split scenes` runs it on ETH, HOTEL
+and ZARA 01-02 among the static obstacles `twin.scenes` rebuilds for them (the walls, the tram stop,
+the shop fronts and the parked car), where the other splits replay empty floors as the paper does.
 
 Rows go to DIR/results.jsonl (default renders/bench), one per episode; rerunning the same command
 resumes, running only the episodes without a row. Exit status 0 when every episode has its row,
@@ -33,6 +35,7 @@ SPLIT_NAMES = (
     "test",
     "tune",
     "tune-dense",
+    "scenes",
 )  # twin.bench.windows.SPLITS' keys (a test holds them equal; this module stays light)
 
 
@@ -61,7 +64,8 @@ def add_parser(sub: Any) -> None:
         "--split",
         choices=SPLIT_NAMES,
         default=None,
-        help="the paper's 412 UNIV test windows, the tuning windows (ZARA, uni_examples) or those superposed [test]",
+        help="the paper's 412 UNIV test windows, the tuning windows (ZARA, uni_examples), those superposed, or "
+        "ETH/HOTEL/ZARA among their real obstacles [test]",
     )
     p.add_argument("--reps", type=int, default=None, help="repetitions: seeded picks of the replaced person [10]")
     p.add_argument("--windows", default=None, metavar="N|all", help="a seeded subset of N windows (quick looks) [all]")
@@ -174,7 +178,7 @@ def main(args: argparse.Namespace) -> int:
     except atomic.OutputPathError as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    jobs = runner.jobs(chosen, planners, seed=args.seed, reps=args.reps, tangible=args.tangible)
+    jobs = runner.jobs(chosen, planners, seed=args.seed, reps=args.reps, tangible=args.tangible, split=args.split)
     try:
         existing = runner.read_rows(results)
         runner.check_version(existing, results)

@@ -20,6 +20,9 @@ observed.
   gives 16.4 s + 8 s = 24.4 s (`PAPER_TIMEOUT_S`); being shorter it is computable from the same record.
 - People are intangible by default (the paper's centre-distance metrics need it); a start overlapping
   a person then counts as a collision at t = 0.
+- Obstacles: none, as in the paper, except on a split with `scenes` (`windows.SPLITS`), where the
+  episode's `scene` is its recording's (`twin.scenes`). A goal the robot cannot come within the
+  tolerance of there (a person who walked along a wall) is `GoalInObstacle`: the pick cannot start.
 """
 
 from __future__ import annotations
@@ -33,8 +36,9 @@ from typing import Any
 import numpy as np
 
 from twin import scenario as scenario_mod
+from twin import scenes as scenes_mod
 from twin import yamlsrc
-from twin.bench.windows import GOAL_STEP, STEP_S, TAKEOVER_STEP, Window, recording_files, recording_tracks
+from twin.bench.windows import GOAL_STEP, SPLITS, STEP_S, TAKEOVER_STEP, Window, recording_files, recording_tracks
 from twin.episode import Episode
 from twin.observe import RobotPast
 from twin.people import TrackSet
@@ -46,6 +50,10 @@ TWIN_GOAL_TOLERANCE_M = 0.3  # the twin's default goal tolerance; the episode ru
 TIMEOUT_STEPS = 67  # the authors' code: from step 7 to step 74 (social_nav_env.py:353-362)
 TIMEOUT_S = TIMEOUT_STEPS * STEP_S  # 26.8 s after the takeover
 PAPER_TIMEOUT_S = 16.4 + 8.0  # the paper's text, 61 steps
+
+
+class GoalInObstacle(ValueError):
+    """The picked person's goal is out of the robot's reach among the scene's obstacles (the message says why)."""
 
 
 @dataclass(frozen=True)
@@ -118,11 +126,13 @@ def scenario(
     seed: int,
     first_frame: int,
     timeout_s: float = TIMEOUT_S,
+    scenes: bool = False,
 ) -> scenario_mod.Scenario:
     """The episode as a validated scenario (the schema's checks apply; errors name the window).
 
     `first_frame` is the data file's first frame id (dataset time 0); `timeout_s` a whole number of
-    control periods (shorter ones are for tests and quick looks).
+    control periods (shorter ones are for tests and quick looks); `scenes`: among the recording's
+    obstacles (its `scene`, resolved when the episode is built).
     """
     limits = scenario_mod.Limits()
     v = min(max(take.speed_mps, max(limits.v_min_mps, 0.0)), limits.v_max_mps)
@@ -156,6 +166,8 @@ def scenario(
         },
         "planner": {"name": planner, "params": dict(params)},
     }
+    if scenes:
+        doc["scene"] = scenes_mod.scene_of(window.file)
     where = Path(f"<bench {window.file} frame {window.start_frame} ped {take.ped_id}>")
     return scenario_mod.validate(yamlsrc.Located(where, doc, {}, {}))
 
@@ -180,16 +192,32 @@ def build(
     seed: int,
     data_dir: Path,
     timeout_s: float = TIMEOUT_S,
+    scenes: bool = False,
     world_factory: Callable[[scenario_mod.Scenario, int], World] = world_build,
 ) -> BenchEpisode:
     """Read the window's recording (`windows.recording_tracks`, once per process), make the scenario and
-    build its episode (`world_factory`: `twin.bench.worlds.WorldCache` to reuse compiled worlds)."""
+    build its episode (`world_factory`: `twin.bench.worlds.WorldCache` to reuse compiled worlds).
+
+    `scenes`: among the recording's obstacles; GoalInObstacle where the goal is out of reach there."""
     data_dir = Path(data_dir).resolve()
     tracks = recording_tracks(data_dir, window.file)
     take = takeover(window, ped_id, tracks)
     sc = scenario(
-        window, take, planner, params, tangible=tangible, seed=seed, first_frame=tracks.first_frame, timeout_s=timeout_s
+        window,
+        take,
+        planner,
+        params,
+        tangible=tangible,
+        seed=seed,
+        first_frame=tracks.first_frame,
+        timeout_s=timeout_s,
+        scenes=scenes,
     )
+    if sc.scene is not None:
+        obstacles = scenes_mod.load(sc.scene, data_dir).obstacles  # the bench's scenes have no people.offset
+        problems = scenario_mod.goal_problems(sc, obstacles, f"scene {sc.scene}")
+        if problems:
+            raise GoalInObstacle(f"{window.file} frame {window.start_frame} ped {ped_id}: goal {'; '.join(problems)}")
     past = RobotPast(take.observed_xy[:-1], STEP_S)  # the person's observed steps before the takeover
     where = data_dir / recording_files(window.file)[0]  # what errors name as the scenario's place
     return BenchEpisode(window, take, sc, Episode.build(sc, where, data_dir, tracks, world_factory, past))
@@ -208,4 +236,5 @@ def from_row(row: dict[str, Any], data_dir: Path, windows_by_key: dict[tuple[str
         seed=row["seed"],
         data_dir=data_dir,
         timeout_s=row["timeout_s"],
+        scenes=SPLITS[row["split"]].scenes,
     )

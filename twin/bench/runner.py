@@ -36,7 +36,7 @@ import numpy as np
 from twin import provenance, regress
 from twin.bench import episodes, metrics, worlds
 from twin.bench.picks import REPETITIONS, pick
-from twin.bench.windows import WINDOWS_VERSION, Window, split_of
+from twin.bench.windows import SPLITS, WINDOWS_VERSION, Window, split_of
 
 # the rows' layout and the protocol of twin/bench; bump when either changes (2: split, pred_*; 3: the
 # takeover instant is not a collision instant, as in the authors' code)
@@ -72,6 +72,7 @@ class Job:
     episode_seed: int
     tangible: bool
     timeout_s: float
+    split: str  # the window's split (`windows.SPLITS`): whether the episode replays the recording's obstacles
 
     @property
     def params(self) -> dict[str, Any]:
@@ -90,12 +91,15 @@ class Job:
                 "bench_seed": self.bench_seed,
                 "tangible": self.tangible,
                 "timeout_s": self.timeout_s,
+                "split": self.split,
             }
         )
 
 
 def row_key(row: dict[str, Any]) -> tuple[Any, ...]:
+    # the split: a ZARA window is run on an empty floor in "tune" and among its obstacles in "scenes"
     return (
+        row["split"],
         row["file"],
         row["start_frame"],
         row["rep"],
@@ -130,8 +134,12 @@ def jobs(
     reps: int = REPETITIONS,
     tangible: bool = False,
     timeout_s: float = episodes.TIMEOUT_S,
+    split: str | None = None,
 ) -> list[Job]:
-    """Every (rep, window, planner) job, repetition-major (all windows of rep 0 first, for early looks)."""
+    """Every (rep, window, planner) job, repetition-major (all windows of rep 0 first, for early looks).
+
+    `split`: the windows' split (`windows.SPLITS`); None: each window's file's first (`split_of`), which
+    for a ZARA window is "tune", not "scenes"."""
     windows, planners = tuple(windows), [(n, json.dumps(p, sort_keys=True)) for n, p in planners]
     return [
         Job(
@@ -144,6 +152,7 @@ def jobs(
             episode_seed(seed, rep, w),
             bool(tangible),
             float(timeout_s),
+            split or split_of(w.file),
         )
         for rep in range(int(reps))
         for w in windows
@@ -169,7 +178,7 @@ def run_job(job: Job, data_dir: Path) -> dict[str, Any]:
     row: dict[str, Any] = {
         "bench_version": BENCH_VERSION,
         "windows_version": WINDOWS_VERSION,
-        "split": split_of(w.file),
+        "split": job.split,
         "file": w.file,
         "start_frame": w.start_frame,
         "rep": job.rep,
@@ -182,31 +191,38 @@ def run_job(job: Job, data_dir: Path) -> dict[str, Any]:
         "tangible": job.tangible,
         "timeout_s": job.timeout_s,
     }
-    be = episodes.build(
-        w,
-        job.ped_id,
-        job.planner,
-        job.params,
-        tangible=job.tangible,
-        seed=job.episode_seed,
-        data_dir=data_dir,
-        timeout_s=job.timeout_s,
-        world_factory=_worlds(),
-    )
-    _torch_one_thread()
-    t1 = time.perf_counter()
-    record = metrics.Recorder()
-    result = be.episode.run(step_observers=(record,))
-    t2 = time.perf_counter()
-    error = result.metrics["error"]
-    if error is not None and error.get("kind") in CANNOT_START and error.get("step") == 0:
-        row.update({"status": "cannot_start", "error": error})
-    else:
-        row["status"] = "ok" if result.metrics["termination"] != "physics_error" else "physics_error"
-        row["error"] = error
-        row.update(
-            metrics.episode_metrics(result, record, be.takeover.goal_xy, be.takeover.person_path_m, job.timeout_s)
+    try:
+        be = episodes.build(
+            w,
+            job.ped_id,
+            job.planner,
+            job.params,
+            tangible=job.tangible,
+            seed=job.episode_seed,
+            data_dir=data_dir,
+            timeout_s=job.timeout_s,
+            scenes=SPLITS[job.split].scenes,
+            world_factory=_worlds(),
         )
+    except episodes.GoalInObstacle as e:  # the person's goal lies within the robot's clearance of an obstacle
+        be = None
+        row.update({"status": "cannot_start", "error": {"kind": "goal_in_obstacle", "step": 0, "message": str(e)}})
+    t1 = t2 = time.perf_counter()
+    if be is not None:
+        _torch_one_thread()
+        t1 = time.perf_counter()
+        record = metrics.Recorder()
+        result = be.episode.run(step_observers=(record,))
+        t2 = time.perf_counter()
+        error = result.metrics["error"]
+        if error is not None and error.get("kind") in CANNOT_START and error.get("step") == 0:
+            row.update({"status": "cannot_start", "error": error})
+        else:
+            row["status"] = "ok" if result.metrics["termination"] != "physics_error" else "physics_error"
+            row["error"] = error
+            row.update(
+                metrics.episode_metrics(result, record, be.takeover.goal_xy, be.takeover.person_path_m, job.timeout_s)
+            )
     row.update(_software())
     row.update({"setup_s": t1 - t0, "run_s": t2 - t1, "wall_s": time.perf_counter() - t0})
     return row

@@ -20,7 +20,11 @@ UNIV's 53), so a tune window needs 1 candidate, not 2: with 2, ZARA keeps 26 win
 uni_examples keeps none either way (nobody there stays 22.8 s and walks 8 m); it is listed so that
 the count says so. "tune-dense" is the same recordings replayed together as one (`DENSE_TUNE_FILES`,
 `recording_files`), a crowd of about 27 at a takeover, nearer the test's 48; each person's sequence
-still ends within their own file.
+still ends within their own file. "scenes" is the same protocol on the four recordings whose static
+obstacles `twin.scenes` rebuilds (ETH, HOTEL, ZARA 01 and 02: their benchmark files, the same rules as
+"tune"), replayed among those obstacles (`Split.scenes`): 82 windows, where the other splits replay
+empty floors as the paper does. ZARA 01 and 02 are tune recordings too; a row's `split` says which
+was run.
 """
 
 from __future__ import annotations
@@ -69,18 +73,30 @@ MIN_START_GOAL_M = 8.0  # candidate: >= this far between the takeover and goal p
 MIN_CANDIDATES = 2  # window kept with at least this many candidates
 
 
+# The benchmark files of the scenes `twin.scenes` rebuilds (its SCENES' `benchmark`; a test holds them equal).
+SCENE_FILES = (
+    "eth/test/biwi_eth.txt",
+    "hotel/test/biwi_hotel.txt",
+    "zara1/test/crowds_zara01.txt",
+    "zara2/test/crowds_zara02.txt",
+)
+
+
 @dataclass(frozen=True)
 class Split:
-    """A list of windows: these files, each window kept with at least `min_candidates` candidates."""
+    """A list of windows: these files, each window kept with at least `min_candidates` candidates;
+    `scenes`: the episodes replay each file among its recording's static obstacles (`twin.scenes`)."""
 
     files: tuple[str, ...]
     min_candidates: int
+    scenes: bool = False
 
 
 SPLITS = {
     "test": Split(UNIV_TEST_FILES, MIN_CANDIDATES),  # the paper's 412 windows
     "tune": Split(TUNE_FILES, 1),  # for tuning; never the test recordings
     "tune-dense": Split((DENSE_TUNE_RECORDING,), 1),  # the tune recordings superposed
+    "scenes": Split(SCENE_FILES, 1, scenes=True),  # ETH, HOTEL, ZARA 01-02 among their obstacles
 }
 
 
@@ -189,7 +205,8 @@ def by_key(data_dir: Path, splits: set[str]) -> dict[tuple[str, int], Window]:
 
 
 def split_of(file: str) -> str:
-    """The split a window's file belongs to; ValueError for a file in none."""
+    """The first split a window's file belongs to (rows written before rows carried their split were of the
+    splits without scenes, which share no file); ValueError for a file in none."""
     for name, rules in SPLITS.items():
         if file in rules.files:
             return name

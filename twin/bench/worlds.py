@@ -1,11 +1,11 @@
 """Compiled worlds reused across a worker's episodes: the bench's setup cost is mostly compiling the world.
 
-A bench episode's world depends on the scenario only through the number of people replayed and the
-settings of their bodies and of the physics (the bench has no obstacles); where the robot starts is
-state, not model. So a worker compiles one world per such key, with the robot at the origin, and each
-episode resets it (`mj_resetData`) and puts the robot's free joint at its start pose: the state a
-freshly compiled world starts in. The key fixes the model, so a row does not depend on which episodes
-a worker ran before it.
+A bench episode's world depends on the scenario only through the number of people replayed, the
+settings of their bodies and of the physics, and the obstacles (none, or a `scenes` split's recording's:
+one set per recording); where the robot starts is state, not model. So a worker compiles one world
+per such key, with the robot at the origin, and each episode resets it (`mj_resetData`) and puts the
+robot's free joint at its start pose: the state a freshly compiled world starts in. The key fixes
+the model, so a row does not depend on which episodes a worker ran before it.
 """
 
 from __future__ import annotations
@@ -29,13 +29,13 @@ class WorldCache:
         self.compiled = 0  # how many worlds were compiled (the rest were reused)
 
     def __call__(self, scenario: scenario_mod.Scenario, people_count: int) -> world_mod.World:
-        if scenario.obstacles:
-            return world_mod.build(scenario, people_count)  # obstacles are model, not state: compile as usual
+        scenario_mod.require_resolved(scenario, "a cached world")
         p = scenario.people
         key = (
             people_count,
             scenario.physics.model_dump_json(),
             None if p is None else (p.radius_m, p.height_m, p.tangible, p.body),
+            tuple(o.model_dump_json() for o in scenario.obstacles),
         )
         world = self._worlds.get(key)
         if world is None:
