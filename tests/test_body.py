@@ -12,6 +12,8 @@ import pytest
 
 from tests.helpers import write_people, write_scenario
 from twin import body, names, scenario
+from twin import world as world_mod
+from twin.body import lowest_z
 from twin.episode import Episode
 from twin.people import PeopleState
 
@@ -35,7 +37,7 @@ def test_step_length_and_cadence_follow_the_walking_ratio() -> None:
     assert body.cadence_steps_per_min(np.array([0.0])).tolist() == [0.0]
 
 
-def _episode(tmp_path: Path, figure: str = "legged", tangible: bool = False) -> Episode:
+def _episode(tmp_path: Path, figure: str = "legged", tangible: bool = False, height_m: float = 1.7) -> Episode:
     # one person, on stage from t = 0; the tests pose them by hand
     write_people(tmp_path, [(f, 1, 0.0, 5.0) for f in range(0, 200, 10)])
     path = write_scenario(
@@ -46,11 +48,32 @@ def _episode(tmp_path: Path, figure: str = "legged", tangible: bool = False) -> 
         timeout_s: 1
         goal: {{x: 1.0, y: 0.0}}
         lidar: {{noise_sigma_m: 0.0}}
-        people: {{file: people.txt, tangible: {str(tangible).lower()}, body: {figure}}}
+        people: {{file: people.txt, tangible: {str(tangible).lower()}, body: {figure}, height_m: {height_m}}}
     """,
     )
     sc, p = scenario.load(path)
     return Episode.build(sc, p, None)
+
+
+def _colliding_parts(ep: Episode) -> set[str]:
+    m = ep.world.model
+    return {part.name for part, g in zip(ep.world.figure.parts, ep.world.person_geoms[0]) if m.geom_contype[g]}
+
+
+def test_parts_above_the_robot_cannot_touch_it_and_leave_the_contacts(tmp_path: Path) -> None:
+    # the LoCoBot's highest colliding point is its tower box's top, 0.648 m; a part whose lowest point
+    # stays 0.1 m above it (0.748 m) is left out of contacts. A 1.7 m person keeps their legs (down to
+    # the floor): pelvis and torso start at 0.859 m, the arms (to the wrist, 0.485 H, less the arm's
+    # radius 0.025 H) at 0.46 H = 0.782 m, the head higher. A 1.3 m person's arms come down to
+    # 0.598 m and the pelvis and torso to 0.657 m: they stay too, the head (1.131 m) does not.
+    ep = _episode(tmp_path, tangible=True)
+    assert world_mod._robot_top_z(ep.world.model, ep.world.data, ep.world.robot_geoms) == pytest.approx(0.648, abs=1e-3)
+    lows = {p.name: lowest_z(p) for p in ep.world.figure.parts}
+    assert lows["arm_l"] == pytest.approx(0.782, abs=1e-3) and lows["pelvis"] == pytest.approx(0.859, abs=1e-3)
+    assert _colliding_parts(ep) == {"leg_l", "leg_r"}
+    short = _episode(tmp_path, tangible=True, height_m=1.3)
+    assert _colliding_parts(short) == {"leg_l", "leg_r", "arm_l", "arm_r", "pelvis", "torso"}
+    assert _colliding_parts(_episode(tmp_path, tangible=False)) == set()
 
 
 def _walk(ep: Episode, start_xy: tuple[float, float], heading: float, distances: list[float]) -> None:
@@ -214,11 +237,12 @@ def test_replayed_centre_stays_exact(tmp_path: Path) -> None:
     assert len(worst) == 51 and max(worst) <= 1e-9
 
 
-def test_within_a_control_interval_the_body_turns_and_the_limbs_swing_halfway(tmp_path: Path) -> None:
+def test_within_a_control_interval_the_body_turns_and_the_legs_swing_halfway(tmp_path: Path) -> None:
     # two states 0.1 s apart of a person walking at V along +x and turning from 0 to 0.2 rad; halfway
     # through the interval the body stands at the midpoint, turned by the normalised mean of the two
-    # yaw quaternions (0.1 rad exactly: the two are symmetric about it), and each limb's geom pose is
-    # the normalised mean of its two quaternions, its centre the mean of its two centres
+    # yaw quaternions (0.1 rad exactly: the two are symmetric about it), and each leg's geom pose is
+    # the normalised mean of its two quaternions, its centre the mean of its two centres; the arms,
+    # which cannot reach the robot (lowest 0.78 m, its top 0.648 m), keep their start pose to the end
     ep = _episode(tmp_path, tangible=True)
     m, d = ep.world.model, ep.world.data
     s0 = PeopleState(0.0, np.array([[0.0, 0.0]]), np.array([[V, 0.0]]), np.array([0.0]), np.array([True]))
@@ -235,27 +259,30 @@ def test_within_a_control_interval_the_body_turns_and_the_limbs_swing_halfway(tm
     ep = _episode(tmp_path, tangible=True)
     m, d = ep.world.model, ep.world.data
     ep.bodies.apply(s0)
-    ep.bodies.begin_interval(s0, s1)
-    ep.bodies.between(0.5)
+    ep.bodies.begin_interval(s0, s1, np.array([0.5, 1.0]))
+    ep.bodies.place(0)
     np.testing.assert_allclose(d.mocap_pos[ep.world.person_mocap[0]], [0.065, 0.0, 0.0], atol=1e-15)
     mean = (q0 + q1) / np.linalg.norm(q0 + q1, axis=1, keepdims=True)
-    np.testing.assert_allclose(m.geom_quat[legs], mean, atol=1e-15)
-    np.testing.assert_allclose(m.geom_pos[legs], (c0 + c1) / 2, atol=1e-15)
+    np.testing.assert_allclose(m.geom_quat[legs[:2]], mean[:2], atol=1e-15)
+    np.testing.assert_allclose(m.geom_pos[legs[:2]], (c0[:2] + c1[:2]) / 2, atol=1e-15)
+    assert np.array_equal(m.geom_quat[legs[2:]], q0[2:]) and np.array_equal(m.geom_pos[legs[2:]], c0[2:])
+    assert not np.allclose(q0[2:], q1[2:])  # the arms swing between the two states
     body = (body_q0 + body_q1) / np.linalg.norm(body_q0 + body_q1)
     np.testing.assert_allclose(d.mocap_quat[ep.world.person_mocap[0]], body, atol=1e-15)
     # the body's heading lags the motion's (0.25 s): after 0.1 s it has turned 0.2 (1 - exp(-0.4)) rad
     yaw1 = 2 * math.atan2(body_q1[3], body_q1[0])
     assert yaw1 == pytest.approx(0.2 * (1 - math.exp(-0.4)), abs=1e-12)
     # at the end, exactly the end state's pose
-    ep.bodies.between(1.0)
+    ep.bodies.place(1)
     np.testing.assert_array_equal(m.geom_quat[legs], q1)
+    np.testing.assert_array_equal(m.geom_pos[legs], c1)
 
     # someone who comes on stage during the interval stays parked until its end
     ep = _episode(tmp_path, tangible=True)
     hidden = PeopleState(0.0, np.array([[0.0, 0.0]]), np.zeros((1, 2)), np.array([0.0]), np.array([False]))
     ep.bodies.apply(hidden)
-    ep.bodies.begin_interval(hidden, s1)
-    ep.bodies.between(0.5)
+    ep.bodies.begin_interval(hidden, s1, np.array([0.5, 1.0]))
+    ep.bodies.place(0)
     assert ep.world.data.mocap_pos[ep.world.person_mocap[0]][0] > 1e3
-    ep.bodies.between(1.0)
+    ep.bodies.place(1)
     np.testing.assert_allclose(ep.world.data.mocap_pos[ep.world.person_mocap[0]], [0.13, 0.0, 0.0])

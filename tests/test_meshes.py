@@ -165,3 +165,87 @@ def test_mesh_fields_are_checked_with_the_scenario(tmp_path: Path) -> None:
         scenario.load(path)
     text = str(e.value)
     assert "obstacles.0.scale" in text and "obstacles.0.slice_heights_m" in text
+
+
+def test_a_mesh_is_drawn_as_itself_and_its_footprint_only_felt(tmp_path: Path) -> None:
+    # videos show the mesh (a visual geom nothing collides with or scans), not its footprint's boxes,
+    # which the physics, the lidar (the test above) and the static map keep
+    from twin import gl, render
+
+    gl.select_backend()
+    path = _u(tmp_path)
+    sc, p = scenario.load(path)
+    resolved = scenes.resolve(sc, p, None)
+    assert resolved.visuals == (scenario.VisualMesh(file=str(tmp_path / "u.stl")),)
+    assert all(not o.drawn for o in resolved.obstacles)
+    assert scenes.resolve(resolved, p, None) == resolved  # resolved once for all
+    ep = Episode.build(sc, p, None)
+    m, d = ep.world.model, ep.world.data
+    assert np.array_equal(np.sort(ep.world.undrawn_geoms), np.sort(ep.world.obstacle_geoms))
+    mesh = m.geom("visual_0").id
+    assert m.geom_type[mesh] == mujoco.mjtGeom.mjGEOM_MESH and m.geom_group[mesh] == 2
+    assert m.geom_contype[mesh] == 0 and m.geom_conaffinity[mesh] == 0
+    mujoco.mj_forward(m, d)
+    # where the mesh lies: its world bounding box is the STL's, x and y in [-1.49, 1.51], z in [0, 1]
+    r = d.geom_xmat[mesh].reshape(3, 3)
+    centre = d.geom_xpos[mesh] + r @ m.geom_aabb[mesh][:3]
+    half = np.abs(r) @ m.geom_aabb[mesh][3:]
+    np.testing.assert_allclose(centre - half, [-1.49, -1.49, 0.0], atol=1e-5)
+    np.testing.assert_allclose(centre + half, [1.51, 1.51, 1.0], atol=1e-5)
+
+    opts = render.VideoOptions(camera="overview", width=320, height=320, overlays=False)
+    scene = render.SceneRenderer(ep.world, ep.scenario, opts, ep.people_ids)
+    try:
+        camera = mujoco.MjvCamera()
+        camera.lookat[:] = (0.0, 0.0, 0.0)
+        camera.distance, camera.elevation, camera.azimuth = 6.0, -90.0, 90.0
+        scene.renderer.update_scene(scene.data, camera, scene.option)
+        shown = {int(g.objid) for g in scene.renderer.scene.geoms[: scene.renderer.scene.ngeom] if g.objtype == 5}
+        assert mesh in shown and not shown & set(ep.world.undrawn_geoms.tolist())
+        frame = scene.renderer.render().astype(int)
+        px = render.project(scene.renderer.scene, np.array([[-1.39, 0.0, 1.0], [0.0, 0.0, 0.0]]), 320, 320)
+        (wall_c, wall_r), (in_c, in_r) = np.round(px).astype(int)
+        wall, inside = frame[wall_r, wall_c], frame[in_r, in_c]
+        assert wall[0] - wall[2] > 15  # the mesh's brown (0.55, 0.5, 0.45) on the left arm's top
+        assert abs(inside[0] - inside[2]) < 6  # the grey floor inside the U
+    finally:
+        scene.close()
+    # the simulation's boxes stay opaque: the rays skip fully transparent geoms
+    assert np.all(m.geom_rgba[ep.world.obstacle_geoms, 3] == 1.0)
+
+
+def test_a_visual_mesh_of_ones_own_is_checked_with_the_scenario(tmp_path: Path) -> None:
+    _box((1.0, 1.0, 1.0), (0.0, 0.0, 0.5)).export(tmp_path / "deco.obj")
+    path = write_scenario(
+        tmp_path,
+        """
+        version: 1
+        name: deco
+        timeout_s: 1
+        goal: {x: 2.0, y: 0.0}
+        visuals:
+          - {file: deco.obj, pose: {x: 5.0, y: 0.0}}
+          - {file: missing.obj}
+    """,
+    )
+    sc, p = scenario.load(path)
+    with pytest.raises(scenario.ScenarioError, match=r"t.yaml:8:\d+: visuals.1.file: .*missing.obj: no such mesh file"):
+        scenes.resolve(sc, p, None)
+    sc = sc.model_copy(update={"visuals": sc.visuals[:1]})
+    ep = Episode.build(sc, p, None)  # drawn only: no obstacle, no static map
+    assert ep.scenario.obstacles == () and ep.world.model.geom("visual_0").contype == 0
+    assert ep.scenario.visuals[0].file == str(tmp_path / "deco.obj")
+
+
+def test_a_log_whose_mesh_is_gone_draws_the_footprint_instead(tmp_path: Path) -> None:
+    # a log names its visual meshes by their files (twin render rebuilds the world from the logged scenario)
+    from twin import render
+
+    sc, p = scenario.load(_u(tmp_path))
+    resolved = scenes.resolve(sc, p, None)
+    assert render.drawable(resolved) == (resolved, [])
+    (tmp_path / "u.stl").rename(tmp_path / "elsewhere.stl")
+    shown, notes = render.drawable(resolved)
+    assert shown.visuals == () and all(o.drawn for o in shown.obstacles)
+    assert [(o.center, o.size) for o in shown.obstacles] == [(o.center, o.size) for o in resolved.obstacles]
+    assert notes == [f"visuals.0: {tmp_path / 'u.stl'} is not here; the video draws the meshes' footprints instead"]

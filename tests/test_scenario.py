@@ -360,9 +360,25 @@ def test_capsule_people_hash_as_before_the_body_field_and_logs_keep_it(tmp_path:
     doc = json.loads(capsule.canonical_json())
     assert doc["people"]["body"] == "capsule"
     del doc["people"]["body"], doc["robot"]["start"]["v_mps"], doc["robot"]["start"]["w_radps"], doc["scene"]
+    del doc["visuals"]
     assert (
         capsule.sha256() == hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     )
     assert legged.sha256() != capsule.sha256()
     again = scenario.Scenario.model_validate_json(capsule.canonical_json())  # as twin.logread reads a log
     assert again.people.body == "capsule" and again.sha256() == capsule.sha256()
+
+
+def test_drawn_boxes_and_no_visuals_hash_as_before_those_fields() -> None:
+    # boxes were all drawn and no scenario had visual meshes before `drawn` and `visuals` came
+    base = {"version": 1, "name": "b", "timeout_s": 1.0, "goal": {"x": 1.0, "y": 0.0}}
+    box = {"type": "box", "center": (3.0, 0.0), "size": (1.0, 1.0)}
+    drawn = scenario.Scenario.model_validate({**base, "obstacles": (box,)})
+    doc = json.loads(drawn.canonical_json())
+    assert doc["obstacles"][0]["drawn"] is True and doc["visuals"] == []
+    del doc["obstacles"][0]["drawn"], doc["visuals"], doc["robot"]["start"]["v_mps"]
+    del doc["robot"]["start"]["w_radps"], doc["scene"]
+    assert drawn.sha256() == hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    hidden = scenario.Scenario.model_validate({**base, "obstacles": ({**box, "drawn": False},)})
+    decorated = scenario.Scenario.model_validate({**base, "obstacles": (box,), "visuals": ({"file": "/m.obj"},)})
+    assert len({drawn.sha256(), hidden.sha256(), decorated.sha256()}) == 3

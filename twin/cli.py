@@ -543,7 +543,9 @@ def _render(args: argparse.Namespace) -> int:
         )
     try:
         with interrupts.raised(), _progress(log.steps[-1].t_s, out.name, not args.no_progress) as progress:
-            frames = render.render_log(log, out, options, progress)
+            frames = render.render_log(
+                log, out, options, progress, lambda line: print(f"note: {line}", file=sys.stderr)
+            )
     except interrupts.Interrupted as e:
         kept = f"; {out} holds the video so far" if out.is_file() else ""
         print(f"error: {e}{kept}", file=sys.stderr)

@@ -166,6 +166,10 @@ class Episode:
         dt_ctrl = sc.physics.control_period_s
         substeps = sc.physics.substeps
         n_steps = int(round(sc.timeout_s / dt_ctrl))
+        # tangible people are placed after every substep; intangible ones touch nothing between control
+        # steps, where rays and metrics look at them, so they are placed only at the interval's end
+        first_placed = 0 if sc.people is not None and sc.people.tangible else substeps - 1
+        fracs = np.arange(first_placed + 1, substeps + 1) / substeps
         plan_ms: list[float] = []
         self.robot.reset(sc.robot.start.v_mps, sc.robot.start.w_radps)
         warnings_seen = np.zeros(len(WARNING_NAMES), dtype=np.int64)
@@ -199,13 +203,11 @@ class Episode:
                 t_next = step * dt_ctrl
                 if now is not None:
                     following = self.replay.state(t_next)
-                    self.bodies.begin_interval(now, following)
-                for k in range(1, substeps + 1):
+                    self.bodies.begin_interval(now, following, fracs)
+                for k in range(substeps):
                     mujoco.mj_step(model, data)
-                    # intangible people touch nothing between control steps, where rays and metrics
-                    # look at them, so they are placed only at the interval's end
-                    if now is not None and (k == substeps or sc.people.tangible):
-                        self.bodies.between(k / substeps)
+                    if now is not None and k >= first_placed:
+                        self.bodies.place(k - first_placed)
                 if now is not None:
                     now = following
                 t = t_next

@@ -7,7 +7,8 @@ section's segments, plus every cell a segment crosses, so an open surface such a
 still blocks), the sections are united, and the occupied cells become boxes from the floor to the
 mesh's top (`twin.rosmap.boxes`, the rectangle decomposition the maps use). What the footprint does
 not hold: overhangs (a table's top is solid to the floor where the table stands) and floors above
-the highest slice.
+the highest slice. Those boxes are felt, not drawn: videos show the mesh itself (`load`'s vertices as
+a visual geom, `twin.world`), which nothing collides with or scans.
 
 Errors name the file: a missing or unreadable mesh, one with no faces, a footprint with nothing in
 it (every slice above the mesh, or a mesh too small for the cells).

@@ -364,10 +364,15 @@ class PeopleBodies:
         self._body_quat = _Rows(data.mocap_quat, self._ids[:, None])
         limbs = geoms_of[:, list(figure.limbs)]
         self._limb_pos, self._limb_quat = _Rows(model.geom_pos, limbs), _Rows(model.geom_quat, limbs)
-        self._scratch = np.empty((p, 3))
-        n_quat = p * (1 + len(figure.limbs))
-        self._quat_scratch, self._norm_scratch = np.empty((n_quat, 4)), np.empty((n_quat, 1))
-        self._limb_scratch = np.empty((p * len(figure.limbs), 3))
+        # the limbs that can touch the robot (the world leaves the others out of contacts) swing at every
+        # substep; the others, and all of an intangible crowd, only at control steps, where rays look
+        touching = (model.geom_contype[limbs] != 0) | (model.geom_conaffinity[limbs] != 0)
+        self._swinging = np.flatnonzero(touching.any(axis=0)) if p else np.zeros(0, np.int64)
+        swinging = limbs[:, self._swinging]
+        self._swing_pos, self._swing_quat = _Rows(model.geom_pos, swinging), _Rows(model.geom_quat, swinging)
+        self._end: PeopleState | None = None  # the last interval's end, and its poses (`_place`)
+        self._placed_end: tuple | None = None
+        self._buffers: dict[str, np.ndarray] = {}
 
     def _place(self, state: PeopleState) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """Body positions (P, 3) and quaternions (P, 4), parked people off stage, and the limbs' local
@@ -381,65 +386,88 @@ class PeopleBodies:
             return pos, quat, None, None
         return pos, quat, pose.limb_pos.reshape(-1, 3), pose.limb_quat.reshape(-1, 4)
 
-    def _write_limbs(self, limb_pos: np.ndarray | None, limb_quat: np.ndarray | None) -> None:
-        if limb_pos is not None:
-            self._limb_pos.write(limb_pos)
-            self._limb_quat.write(limb_quat)
-
     def apply(self, state: PeopleState) -> None:
         """Write state's poses into data.mocap_pos / data.mocap_quat and the limbs' geom poses (call
         mj_kinematics after)."""
-        pos, quat, limb_pos, limb_quat = self._place(state)
+        self._write(self._place(state), state.visible)
+
+    def _write(self, placed: tuple, visible: np.ndarray) -> None:
+        pos, quat, limb_pos, limb_quat = placed
         self._data.mocap_pos[self._ids] = pos
         self._data.mocap_quat[self._ids] = quat
-        self._write_limbs(limb_pos, limb_quat)
-        if self._grouped is None or not np.array_equal(self._grouped, state.visible):
-            on = state.visible[self._owner]
+        if limb_pos is not None:
+            self._limb_pos.write(limb_pos)
+            self._limb_quat.write(limb_quat)
+        if self._grouped is None or not np.array_equal(self._grouped, visible):
+            on = visible[self._owner]
             self._model.geom_group[self._geoms] = np.where(on, names.GROUP_PEOPLE, names.GROUP_PARKED)
-            self._grouped = state.visible.copy()
+            self._grouped = visible.copy()
 
-    def begin_interval(self, start: PeopleState, end: PeopleState) -> None:
-        """Prepare `between` for one control interval, from `start` to `end`.
+    def begin_interval(self, start: PeopleState, end: PeopleState, fracs: np.ndarray) -> None:
+        """Prepare `place(k)` for one control interval, from `start` to `end`: people a fraction
+        `fracs[k]` through it (increasing, in (0, 1]; at 1, exactly `end`).
 
         Between two control steps people move linearly from their start to their end poses,
         which is exact for a capsule when the interval lies within one sample segment (the replay
         is linear there); a legged figure also turns and swings its limbs from their start to their
         end angles (normalised linear interpolation of the quaternions, linear of the limbs'
-        centres). Someone who appears or leaves during the interval does so at its end.
+        centres). Someone who appears or leaves during the interval does so at its end. The poses
+        inside the interval are worked out here at once, so that a physics substep only copies its
+        own into MuJoCo (a legged crowd's poses at every substep, one by one, cost more than the
+        physics of its limbs).
         """
-        self._pos0, quat0, limb_pos0, limb_quat0 = self._place(start)
-        pos1, quat1, limb_pos1, limb_quat1 = self._place(end)
-        both = (start.visible & end.visible)[:, None]
-        self._delta = np.where(both, pos1, self._pos0) - self._pos0
-        if self._figure.limbs:
-            # the body's and the limbs' quaternions, interpolated together: (P + P J, 4)
-            self._quat0 = np.concatenate([quat0, limb_quat0])
-            self._quat_delta = (
-                np.concatenate([np.where(both, _near(quat0, quat1), quat0), _near(limb_quat0, limb_quat1)])
-                - self._quat0
-            )
-            self._limb_pos0, self._limb_pos_delta = limb_pos0, limb_pos1 - limb_pos0
-        self._end = end
-
-    def between(self, frac: float) -> None:
-        """Place people a fraction `frac` in [0, 1] through the interval; at 1, exactly `end`."""
-        if frac >= 1.0:
-            self.apply(self._end)
+        f = np.asarray(fracs, dtype=np.float64)
+        inside = int(np.searchsorted(f, 1.0))  # the fractions before the end
+        # the end's poses, kept: the next interval starts from this one's end
+        placed = self._placed_end if start is self._end and self._placed_end is not None else self._place(start)
+        self._end, self._placed_end = end, self._place(end)
+        self._inside = inside
+        if inside == 0:
             return
-        np.multiply(self._delta, frac, out=self._scratch)
-        np.add(self._pos0, self._scratch, out=self._scratch)
-        self._body_pos.write(self._scratch)
+        inner = f[:inside, None, None]
+        (pos0, quat0, limb_pos0, limb_quat0), (pos1, quat1, limb_pos1, limb_quat1) = placed, self._placed_end
+        both = (start.visible & end.visible)[:, None]
+        self._at_pos = pos0 + inner * (np.where(both, pos1, pos0) - pos0)  # (S, P, 3)
         if self._figure.limbs:
-            q, norm = self._quat_scratch, self._norm_scratch
-            np.multiply(self._quat_delta, frac, out=q)
-            np.add(self._quat0, q, out=q)
-            np.sqrt(np.einsum("ij,ij->i", q, q)[:, None], out=norm)
-            np.divide(q, norm, out=q)
+            # the body's and the swinging limbs' quaternions, interpolated together: (S, N, 4), N = P + P J',
+            # each divided by its norm, |q0 + f dq|^2 = |q0|^2 + f (2 q0.dq + f |dq|^2), a quadratic in f
+            p, j = self._ids.size, len(self._figure.limbs)
+            sw_pos0, sw_pos1, sw_quat0, sw_quat1 = (
+                a.reshape(p, j, -1)[:, self._swinging].reshape(-1, a.shape[1])
+                for a in (limb_pos0, limb_pos1, limb_quat0, limb_quat1)
+            )
+            q0 = np.concatenate([quat0, sw_quat0])
+            dq = np.concatenate([np.where(both, _near(quat0, quat1), quat0), _near(sw_quat0, sw_quat1)]) - q0
+            q = self._buffer("quat", (inside, *q0.shape))
+            np.multiply(inner, dq, out=q)
+            q += q0
+            f2 = f[:inside, None]
+            norm = (2 * np.einsum("ij,ij->i", q0, dq) + f2 * np.einsum("ij,ij->i", dq, dq)) * f2
+            norm += np.einsum("ij,ij->i", q0, q0)
+            np.sqrt(norm, out=norm)
+            q /= norm[:, :, None]
+            self._at_quat = q
+            self._at_swing_pos = sw_pos0 + inner * (sw_pos1 - sw_pos0)  # (S, P J', 3)
+
+    def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """A scratch array kept across intervals (a fresh one per interval would be paged in anew each time)."""
+        b = self._buffers.get(name)
+        if b is None or b.shape != shape:
+            b = self._buffers[name] = np.empty(shape)
+        return b
+
+    def place(self, k: int) -> None:
+        """Place people at `fracs[k]` of the interval `begin_interval` prepared."""
+        if k >= self._inside:
+            self._write(self._placed_end, self._end.visible)
+            return
+        self._body_pos.write(self._at_pos[k])
+        if self._figure.limbs:
             p = self._ids.size
-            self._body_quat.write(q[:p])
-            np.multiply(self._limb_pos_delta, frac, out=self._limb_scratch)
-            np.add(self._limb_pos0, self._limb_scratch, out=self._limb_scratch)
-            self._write_limbs(self._limb_scratch, q[p:])
+            self._body_quat.write(self._at_quat[k, :p])
+            if self._swinging.size:
+                self._swing_pos.write(self._at_swing_pos[k])
+                self._swing_quat.write(self._at_quat[k, p:])
 
 
 class _Rows:

@@ -339,6 +339,9 @@ class SceneRenderer:
         for geoms, ped_id in zip(world.person_geoms, ids):
             for geom, part in zip(geoms, world.figure.parts):
                 model.geom_rgba[geom] = person_rgba(int(ped_id), part.cloth)
+        # a mesh's footprint boxes: the mesh itself is drawn (MuJoCo leaves fully transparent geoms out of
+        # the scene; in the simulation's model they stay opaque, as the rays skip transparent ones)
+        model.geom_rgba[world.undrawn_geoms, 3] = 0.0
         model.vis.global_.offwidth = max(model.vis.global_.offwidth, options.width)
         model.vis.global_.offheight = max(model.vis.global_.offheight, options.height)
         if options.camera == "topdown":
@@ -787,17 +790,37 @@ def log_snapshots(log: LogContents) -> Iterator[Snapshot]:
         )
 
 
+def drawable(scenario: Scenario) -> tuple[Scenario, list[str]]:
+    """A logged scenario as it can be drawn here, and what differs: a log names its visual meshes by
+    their files, so where one is gone the video draws every mesh footprint's boxes instead."""
+    missing = [(i, v.file) for i, v in enumerate(scenario.visuals) if not Path(v.file).is_file()]
+    if not missing:
+        return scenario, []
+    obstacles = tuple(o.model_copy(update={"drawn": True}) if isinstance(o, Box) else o for o in scenario.obstacles)
+    kept = tuple(v for v in scenario.visuals if Path(v.file).is_file())
+    notes = [f"visuals.{i}: {file} is not here; the video draws the meshes' footprints instead" for i, file in missing]
+    return scenario.model_copy(update={"obstacles": obstacles, "visuals": kept}), notes
+
+
 def render_log(
-    log: LogContents, path: Path, options: VideoOptions, progress: Callable[[float], None] | None = None
+    log: LogContents,
+    path: Path,
+    options: VideoOptions,
+    progress: Callable[[float], None] | None = None,
+    notice: Callable[[str], None] | None = None,
 ) -> int:
     """Re-render a logged episode into `path` without the planner or the dataset; returns the frame count.
 
-    The world is rebuilt from the scenario stored in the log; poses and overlays come from the log.
-    `progress` gets the simulation time (s) of each step rendered.
+    The world is rebuilt from the scenario stored in the log (`drawable`; `notice` gets a line for
+    each visual mesh that is not here); poses and overlays come from the log. `progress` gets the
+    simulation time (s) of each step rendered.
     """
     from twin import world as world_mod
 
-    scenario = log.scenario()
+    scenario, notes = drawable(log.scenario())
+    for line in notes:
+        if notice is not None:
+            notice(line)
     world = world_mod.build(scenario, len(log.people_ids))
     renderer = SceneRenderer(world, scenario, options, log.people_ids)
     try:

@@ -235,6 +235,11 @@ class Box(_Model):
     )
     yaw_rad: Finite = 0.0
     height_m: float = Field(1.0, gt=0)
+    drawn: bool = Field(
+        True,
+        description="false: the physics and the lidar see the box and videos do not (a mesh's footprint, "
+        "drawn as the mesh: `visuals`)",
+    )
 
 
 class Cylinder(_Model):
@@ -291,6 +296,15 @@ class MeshFile(_Model):
         if any(not math.isfinite(h) or h < 0 for h in value):
             raise ValueError(f"slice heights must be finite and >= 0 m, got {list(value)}")
         return value
+
+
+class VisualMesh(_Model):
+    """A mesh that videos draw and nothing else sees: no contacts, no rays, no map. A `{type: mesh}`
+    obstacle becomes its footprint's boxes (`drawn: false`) and one of these."""
+
+    file: str = Field(description="the mesh file (STL, OBJ, PLY, ... through trimesh), relative to this scenario file")
+    scale: float = Field(1.0, gt=0, le=1000.0, description="the vertices are multiplied by this")
+    pose: Pose2D = Field(default_factory=Pose2D, description="the mesh frame in the world: yawed, then moved")
 
 
 Obstacle = Annotated[Box | Cylinder | Wall | MapFile | MeshFile, Field(discriminator="type")]
@@ -357,6 +371,9 @@ class Scenario(_Model):
             "static map and video"
         ),
     )
+    visuals: tuple[VisualMesh, ...] = Field(
+        (), description="meshes drawn in videos only (their files made absolute when the episode is built)"
+    )
     lidar: Lidar = Field(default_factory=Lidar)
     planner: PlannerSpec = Field(default_factory=PlannerSpec)
     outputs: Outputs = Field(default_factory=Outputs)
@@ -396,8 +413,13 @@ class Scenario(_Model):
         """The scenario's identity: the hash of its canonical JSON without the fields that came later
         where they hold the value every scenario had before them, so a scenario that means what it
         meant then keeps its hash (the regression goldens hold them): a start at rest, no `scene`,
-        capsule people."""
+        capsule people, no `visuals`, drawn boxes."""
         doc = self.model_dump(mode="json")
+        if not doc["visuals"]:
+            del doc["visuals"]
+        for o in doc["obstacles"]:
+            if o["type"] == "box" and o["drawn"]:
+                del o["drawn"]
         start = doc["robot"]["start"]
         if start["v_mps"] == 0 and start["w_radps"] == 0:
             del start["v_mps"], start["w_radps"]
@@ -530,9 +552,13 @@ def goal_problems(sc: Scenario, obstacles: tuple[Obstacle, ...], source: str) ->
 
 
 def names_files(sc: Scenario) -> bool:
-    """True where `sc` still names obstacles in files (`scene`, `{type: map}`, `{type: mesh}`) for
-    `twin.scenes.resolve`."""
-    return sc.scene is not None or any(isinstance(o, MapFile | MeshFile) for o in sc.obstacles)
+    """True where `sc` still names obstacles in files (`scene`, `{type: map}`, `{type: mesh}`) or a
+    visual mesh by a relative path, for `twin.scenes.resolve`."""
+    return (
+        sc.scene is not None
+        or any(isinstance(o, MapFile | MeshFile) for o in sc.obstacles)
+        or any(not Path(v.file).is_absolute() for v in sc.visuals)
+    )
 
 
 def require_resolved(sc: Scenario, what: str) -> None:

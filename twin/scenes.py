@@ -55,6 +55,7 @@ from twin.scenario import (
     Pose2D,
     Scenario,
     ScenarioError,
+    VisualMesh,
     Wall,
     check_data_dir,
     goal_problems,
@@ -283,26 +284,32 @@ def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> S
     obstacles: list[Any] = []
     sources: list[tuple[str, ...]] = []  # the file's field each resolved obstacle comes from
     problems: list[str] = []  # the goal against what each file adds
+    visuals = [_visual(v, scenario_path, i) for i, v in enumerate(scenario.visuals)]
     where = f"{locate(scenario_path, ('goal',))}: goal"
     for i, o in enumerate(scenario.obstacles):
         if not isinstance(o, MapFile | MeshFile):
             obstacles.append(o)
             sources.append(("obstacles", str(i)))
             continue
+        path = (scenario_path.parent / o.file).resolve()
         try:
             if isinstance(o, MapFile):
-                cells, height, kind = rosmap.boxes(rosmap.read(scenario_path.parent / o.file)), o.height_m, "map"
+                cells, height, kind = rosmap.boxes(rosmap.read(path)), o.height_m, "map"
             else:
                 p = o.pose
-                cells, height = meshes.obstacle_boxes(
-                    scenario_path.parent / o.file, o.scale, p.x, p.y, p.yaw_rad, o.slice_heights_m, o.cell_m
-                )
+                cells, height = meshes.obstacle_boxes(path, o.scale, p.x, p.y, p.yaw_rad, o.slice_heights_m, o.cell_m)
                 kind = "mesh"
         except (rosmap.MapError, meshes.MeshError) as e:
             raise ScenarioError(
                 [f"{locate(scenario_path, ('obstacles', i, 'file'))}: obstacles.{i}.file: {e}"]
             ) from None
-        boxes = tuple(Box(type="box", center=c, size=size, yaw_rad=yaw, height_m=height) for c, size, yaw in cells)
+        # a mesh is drawn as itself; its footprint's boxes are for the physics, the lidar and the map
+        drawn = kind == "map"
+        if kind == "mesh":
+            visuals.append(VisualMesh(file=str(path), scale=o.scale, pose=o.pose))
+        boxes = tuple(
+            Box(type="box", center=c, size=size, yaw_rad=yaw, height_m=height, drawn=drawn) for c, size, yaw in cells
+        )
         obstacles.extend(boxes)
         sources.extend([("obstacles", str(i))] * len(boxes))
         problems += [f"{where}: {p}" for p in goal_problems(scenario, boxes, f"obstacles.{i} ({kind} {o.file}), box")]
@@ -313,12 +320,22 @@ def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> S
         problems += [f"{where}: {p}" for p in goal_problems(scenario, added, f"scene {scenario.scene}")]
     if problems:
         raise ScenarioError(problems)
-    resolved = scenario.model_copy(update={"obstacles": tuple(obstacles), "scene": None})
+    resolved = scenario.model_copy(update={"obstacles": tuple(obstacles), "scene": None, "visuals": tuple(visuals)})
     try:
         staticmap.check_size(resolved, sources)
     except FieldError as e:
         raise ScenarioError([f"{locate(scenario_path, e.field)}: {e}"]) from None
     return resolved
+
+
+def _visual(v: VisualMesh, scenario_path: Path, i: int) -> VisualMesh:
+    """`visuals.i` with its file absolute, checked readable (ScenarioError at `visuals.i.file`)."""
+    path = (scenario_path.parent / v.file).resolve()
+    try:
+        meshes.load(path, v.scale, v.pose.x, v.pose.y, v.pose.yaw_rad)
+    except meshes.MeshError as e:
+        raise ScenarioError([f"{locate(scenario_path, ('visuals', i, 'file'))}: visuals.{i}.file: {e}"]) from None
+    return v.model_copy(update={"file": str(path)})
 
 
 def _scene_obstacles(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> tuple[Wall | Cylinder, ...]:

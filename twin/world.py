@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from xml.etree import ElementTree
 
 import mujoco
@@ -39,6 +40,7 @@ class World:
     person_geoms: np.ndarray  # (P, G) collision geom ids, in the figure's `parts` order
     obstacle_geoms: np.ndarray  # (G_o,) static obstacle geom ids (floor excluded)
     floor_geom: int
+    undrawn_geoms: np.ndarray  # obstacle geoms videos leave out (`Box.drawn`: a mesh's footprint, drawn as the mesh)
 
 
 def build(scenario: Scenario, people_count: int) -> World:
@@ -70,7 +72,8 @@ def build(scenario: Scenario, people_count: int) -> World:
     start = scenario.robot.start
     frame.pos = [start.x, start.y, rest_z]
     frame.quat = [math.cos(start.yaw_rad / 2), 0.0, 0.0, math.sin(start.yaw_rad / 2)]
-    _add_obstacles(arena, scenario)
+    undrawn = _add_obstacles(arena, scenario)
+    _add_visuals(arena, scenario)
     # The model's extent sets the renderer's clipping planes; parked people (people.offstage_xy) would
     # make it kilometres, so it is taken from the scene the robot works in.
     center, extent = _scene_bounds(scenario)
@@ -120,6 +123,7 @@ def build(scenario: Scenario, people_count: int) -> World:
         _let_limbs_swing(model, person_bodies, person_geoms, figure)
     lidar_site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, names.ROBOT_PREFIX + names.LIDAR_SITE)
     _unscanned_above(model, person_geoms, figure, float(data.site_xpos[lidar_site][2]))
+    _untouchable_above(model, person_geoms, figure, _robot_top_z(model, data, robot_geoms))
     n_obstacle_geoms = _count_obstacle_geoms(scenario)
     obstacle_geoms = np.array([geom(names.obstacle_geom(i)) for i in range(n_obstacle_geoms)], dtype=np.int64)
     floor = geom("floor")
@@ -136,6 +140,7 @@ def build(scenario: Scenario, people_count: int) -> World:
         person_geoms=person_geoms,
         obstacle_geoms=obstacle_geoms,
         floor_geom=floor,
+        undrawn_geoms=obstacle_geoms[undrawn] if len(undrawn) else np.zeros(0, np.int64),
     )
 
 
@@ -167,6 +172,32 @@ def _unscanned_above(model: mujoco.MjModel, person_geoms: np.ndarray, figure: Fi
     for k, part in enumerate(figure.parts):
         if lowest_z(part) > scan_z + SCAN_MARGIN_M:
             model.geom_group[person_geoms[:, k]] = names.GROUP_UNSCANNED
+
+
+# A person's part whose lowest point stays this far above the robot's highest colliding point is left
+# out of contacts: it can touch nothing (people do not collide with each other or the static world), and
+# PeopleBodies then poses it at control steps only. For a 1.7 m person that is the pelvis, torso, head
+# and arms (lowest 0.78 m against the LoCoBot's 0.648 m tower); the legs stay.
+TOUCH_MARGIN_M = 0.1
+
+
+def _robot_top_z(model: mujoco.MjModel, data: mujoco.MjData, robot_geoms: np.ndarray) -> float:
+    """The height of the robot's highest colliding point at its start pose (each geom's bounding box)."""
+    tops = [
+        data.geom_xpos[g][2]
+        + data.geom_xmat[g][6:9] @ model.geom_aabb[g][:3]
+        + np.abs(data.geom_xmat[g][6:9]) @ model.geom_aabb[g][3:]
+        for g in robot_geoms
+        if model.geom_contype[g] or model.geom_conaffinity[g]
+    ]
+    return float(max(tops, default=0.0))
+
+
+def _untouchable_above(model: mujoco.MjModel, person_geoms: np.ndarray, figure: Figure, robot_top_z: float) -> None:
+    for k, part in enumerate(figure.parts):
+        if lowest_z(part) > robot_top_z + TOUCH_MARGIN_M:
+            model.geom_contype[person_geoms[:, k]] = 0
+            model.geom_conaffinity[person_geoms[:, k]] = 0
 
 
 def _scene_bounds(scenario: Scenario) -> tuple[tuple[float, float], float]:
@@ -215,12 +246,41 @@ def _count_obstacle_geoms(scenario: Scenario) -> int:
     return sum(len(o.points) - 1 if isinstance(o, Wall) else 1 for o in scenario.obstacles)
 
 
-def _add_obstacles(arena: mjcf.RootElement, scenario: Scenario) -> None:
+OBSTACLE_RGBA = (0.55, 0.5, 0.45, 1.0)
+
+
+def _add_visuals(arena: mjcf.RootElement, scenario: Scenario) -> None:
+    """The scenario's visual meshes, drawn (group GROUP_VISUAL: the rays skip it) and touching nothing."""
+    if not scenario.visuals:
+        return
+    from twin import meshes  # trimesh, loaded only for a scenario with meshes
+
+    for k, v in enumerate(scenario.visuals):
+        vertices, faces = meshes.load(Path(v.file), v.scale, v.pose.x, v.pose.y, v.pose.yaw_rad)
+        # in world coordinates; "shell": an open surface (a lone wall) has an area but no volume
+        arena.asset.add("mesh", name=f"visual_mesh_{k}", vertex=vertices.ravel(), face=faces.ravel(), inertia="shell")
+        arena.worldbody.add(
+            "geom",
+            name=f"visual_{k}",
+            type="mesh",
+            mesh=f"visual_mesh_{k}",
+            group=names.GROUP_VISUAL,
+            contype=0,
+            conaffinity=0,
+            rgba=list(OBSTACLE_RGBA),
+        )
+
+
+def _add_obstacles(arena: mjcf.RootElement, scenario: Scenario) -> list[int]:
+    """Add the obstacles' geoms; returns the indices (among them) of those videos leave out."""
     require_resolved(scenario, "the world")
-    rgba = [0.55, 0.5, 0.45, 1.0]
+    rgba = list(OBSTACLE_RGBA)
+    undrawn: list[int] = []
     i = 0
     for o in scenario.obstacles:
         if isinstance(o, Box):
+            if not o.drawn:
+                undrawn.append(i)
             arena.worldbody.add(
                 "geom",
                 name=names.obstacle_geom(i),
@@ -258,6 +318,7 @@ def _add_obstacles(arena: mjcf.RootElement, scenario: Scenario) -> None:
                     rgba=rgba,
                 )
                 i += 1
+    return undrawn
 
 
 def _add_person(arena: mjcf.RootElement, i: int, park_xy: tuple[float, float], figure: Figure, tangible: bool) -> None:
