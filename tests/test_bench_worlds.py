@@ -53,3 +53,23 @@ def test_a_scenes_world_is_reused_with_its_obstacles_and_never_for_an_empty_floo
         w, w.candidates[0], "constant", {}, tangible=True, seed=2, data_dir=d, timeout_s=0.1, world_factory=cache
     )
     assert cache.compiled == 2 and len(bare.episode.world.obstacle_geoms) == 0
+
+
+def test_a_reused_world_of_legged_people_keeps_its_swinging_limbs() -> None:
+    # mj_setConst, which a new start pose needs, recomputes the geom frame flags and the bounding-volume
+    # trees the world set for swinging limbs; they are set again, so the episode is the fresh world's
+    from pathlib import Path
+
+    from tests.helpers import REPO
+    from twin import scenario
+    from twin.episode import Episode
+
+    sc, p = scenario.load(REPO / "scenarios" / "default.yaml")
+    assert sc.people.body == "legged" and sc.people.tangible
+    sc = sc.model_copy(update={"timeout_s": 3.0})
+    cache = worlds.WorldCache()
+    fresh, reused = Episode.build(sc, Path(p), None), Episode.build(sc, Path(p), None, world_factory=cache)
+    for name in ("geom_sameframe", "bvh_aabb", "geom_contype", "geom_group"):
+        assert np.array_equal(getattr(fresh.world.model, name), getattr(reused.world.model, name)), name
+    a, b = fresh.run(), reused.run()
+    assert np.array_equal(a.final_state, b.final_state) and a.metrics == b.metrics

@@ -237,6 +237,33 @@ def test_replayed_centre_stays_exact(tmp_path: Path) -> None:
     assert len(worst) == 51 and max(worst) <= 1e-9
 
 
+def test_only_people_within_reach_of_the_robot_swing_their_legs_between_control_steps(tmp_path: Path) -> None:
+    # the same walker 0.1 s on (0.13 m): judged near a point 1.0 m ahead of where they start (1.0 - 0.13
+    # = 0.87 m <= 0.9 m) and not near one 1.1 m ahead (0.97 m): within the interval the near one's legs
+    # swing halfway, the far one's keep their start pose; both end exactly at the end state
+    s0 = PeopleState(0.0, np.array([[0.0, 0.0]]), np.array([[V, 0.0]]), np.array([0.0]), np.array([True]))
+    s1 = PeopleState(0.1, np.array([[0.13, 0.0]]), np.array([[V, 0.0]]), np.array([0.0]), np.array([True]))
+    poses = {}
+    for name, point in (("near", (1.0, 0.0)), ("far", (1.1, 0.0))):
+        ep = _episode(tmp_path, tangible=True)
+        m = ep.world.model
+        legs = [m.geom(names.person_geom(0, part)).id for part in ("leg_l", "leg_r")]
+        ep.bodies.apply(s0)
+        q0 = m.geom_quat[legs].copy()
+        near = ep.bodies.near(s0, s1, np.array(point), 0.9)
+        assert near.tolist() == [name == "near"]
+        ep.bodies.begin_interval(s0, s1, np.array([0.5, 1.0]), near)
+        ep.bodies.place(0)
+        poses[name] = (q0, m.geom_quat[legs].copy())
+        ep.bodies.place(1)
+        poses[name + "_end"] = m.geom_quat[legs].copy()
+    q0, mid = poses["far"]
+    assert np.array_equal(mid, q0)
+    q0, mid = poses["near"]
+    assert not np.allclose(mid, q0)
+    assert np.array_equal(poses["near_end"], poses["far_end"]) and not np.allclose(poses["far_end"], q0)
+
+
 def test_within_a_control_interval_the_body_turns_and_the_legs_swing_halfway(tmp_path: Path) -> None:
     # two states 0.1 s apart of a person walking at V along +x and turning from 0 to 0.2 rad; halfway
     # through the interval the body stands at the midpoint, turned by the normalised mean of the two

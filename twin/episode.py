@@ -33,6 +33,7 @@ from twin.robot import DiffDrive, robot_radius_m
 from twin.scenario import Scenario
 
 _NO_PEOPLE = (np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool))
+REACH_MARGIN_M = 0.5
 WARNING_NAMES = [mujoco.mjtWarning(i).name for i in range(int(mujoco.mjtWarning.mjNWARNING))]
 
 
@@ -160,79 +161,23 @@ class Episode:
     def run(
         self, progress: Callable[[float], None] | None = None, step_observers: tuple[StepObserver, ...] = ()
     ) -> EpisodeResult:
-        """Run to the goal, the timeout or a physics error; returns metrics and the final state."""
-        sc, model, data = self.scenario, self.world.model, self.world.data
-        ids = self.people_ids
-        dt_ctrl = sc.physics.control_period_s
-        substeps = sc.physics.substeps
-        n_steps = int(round(sc.timeout_s / dt_ctrl))
-        # tangible people are placed after every substep; intangible ones touch nothing between control
-        # steps, where rays and metrics look at them, so they are placed only at the interval's end
-        first_placed = 0 if sc.people is not None and sc.people.tangible else substeps - 1
-        fracs = np.arange(first_placed + 1, substeps + 1) / substeps
+        """Run to the goal, the timeout or a physics error with the scenario's planner; returns metrics
+        and the final state."""
+        run = self.start(progress, step_observers)
         plan_ms: list[float] = []
-        self.robot.reset(sc.robot.start.v_mps, sc.robot.start.w_radps)
-        warnings_seen = np.zeros(len(WARNING_NAMES), dtype=np.int64)
-        scan = None
-        step = 0
-        t = 0.0
-        now = self.replay.state(t) if self.replay is not None else None
-        try:
-            if now is not None:
-                self.bodies.apply(now)
-            mujoco.mj_forward(model, data)
-            self._check_start(now)
-            while True:
-                if step % sc.lidar_every == 0:
-                    scan = self.lidar.scan()
-                obs = self.observations.observe(t, scan)
-                t0 = time.perf_counter()
-                cmd, info = self.planner.plan(obs)
-                plan_ms.append((time.perf_counter() - t0) * 1e3)
-                applied = self._apply(cmd, t, step)
-                people_xy, heading, visible = (now.xy, now.heading_rad, now.visible) if now is not None else _NO_PEOPLE
-                done = self.metrics.update(t, obs.pose_world[:2], self.robot.tilt_rad(), people_xy, visible, data)
-                view = StepView(step, t, obs, applied, info, self.world, ids, people_xy, heading, visible)
-                for observer in step_observers:
-                    observer(view)
-                if progress is not None:
-                    progress(t)
-                if done is not None or step >= n_steps:
-                    break
-                step += 1
-                t_next = step * dt_ctrl
-                if now is not None:
-                    following = self.replay.state(t_next)
-                    self.bodies.begin_interval(now, following, fracs)
-                for k in range(substeps):
-                    mujoco.mj_step(model, data)
-                    if now is not None and k >= first_placed:
-                        self.bodies.place(k - first_placed)
-                if now is not None:
-                    now = following
-                t = t_next
-                # people were moved after the last mj_step; refresh the kinematics so that rays,
-                # observation and metrics all see the same instant (mj_step recomputes it anyway)
-                mujoco.mj_kinematics(model, data)
-                _check_physics(data, warnings_seen, t, step, sc.physics.memory_mb)
-        except PhysicsError as e:
-            self.metrics.fail(t, "physics_error", e.failure.as_dict())
-        except mujoco.FatalError as e:
-            # MuJoCo's arena can also run out before any contact is counted (the collision pass's
-            # scratch space grows with the geoms in a crowd): the same shortage, the same fix
-            if "out of memory" not in str(e):
-                raise
-            failure = Failure(
-                "out_of_memory",
-                t,
-                step,
-                f"MuJoCo ran out of memory: {str(e).splitlines()[0]}",
-                scenario_mod.memory_fix(sc.physics.memory_mb),
-            )
-            self.metrics.fail(t, "physics_error", failure.as_dict())
-        final = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
-        mujoco.mj_getState(model, data, final, mujoco.mjtState.mjSTATE_INTEGRATION)
-        return EpisodeResult(self.metrics.summary(), final, plan_ms)
+        while run.observation is not None:
+            t0 = time.perf_counter()
+            cmd, info = self.planner.plan(run.observation)
+            plan_ms.append((time.perf_counter() - t0) * 1e3)
+            run.act(cmd, info)
+        return run.result(plan_ms)
+
+    def start(
+        self, progress: Callable[[float], None] | None = None, step_observers: tuple[StepObserver, ...] = ()
+    ) -> Run:
+        """The episode at t = 0, waiting for its first command (`Run`): for a controller other than the
+        scenario's planner (a Gymnasium agent). An episode is started once."""
+        return Run(self, progress, step_observers)
 
     def _apply(self, cmd: papi.Command, t_s: float, step: int) -> papi.Command:
         if not (np.isfinite(cmd.v_mps) and np.isfinite(cmd.w_radps)):
@@ -293,6 +238,138 @@ class Episode:
                     "move robot.start or the obstacle",
                 )
             )
+
+
+class Run:
+    """An episode in progress, one control step per command.
+
+    `observation` is what a controller sees now (None once the episode has ended); `act(cmd, info)`
+    applies its command, updates the metrics, shows the step to the observers and, unless the episode
+    ends there, runs the physics to the next control step, scans and observes. `Episode.run` drives it
+    with the scenario's planner; `twin.gym` with an agent's actions. A physics error ends it, recorded
+    in the metrics as in any episode.
+    """
+
+    def __init__(
+        self, episode: Episode, progress: Callable[[float], None] | None, step_observers: tuple[StepObserver, ...]
+    ) -> None:
+        self.episode, self._progress, self._observers = episode, progress, step_observers
+        sc = episode.scenario
+        self._substeps = sc.physics.substeps
+        self._n_steps = int(round(sc.timeout_s / sc.physics.control_period_s))
+        # tangible people are placed after every substep; intangible ones touch nothing between control
+        # steps, where rays and metrics look at them, so they are placed only at the interval's end
+        self._first_placed = 0 if sc.people is not None and sc.people.tangible else self._substeps - 1
+        self._fracs = np.arange(self._first_placed + 1, self._substeps + 1) / self._substeps
+        # whose limbs may touch the robot within a control interval: the robot's footprint, a person's
+        # reach, and a margin for the robot's own travel (0.07 m at 0.7 m/s) and a push
+        self._reach_m = episode.metrics.robot_radius_m + episode.world.figure.reach_m + REACH_MARGIN_M
+        self._warnings_seen = np.zeros(len(WARNING_NAMES), dtype=np.int64)
+        self._scan: np.ndarray | None = None
+        self.step, self.t_s = 0, 0.0
+        self.observation: papi.Observation | None = None
+        self.done: str | None = None  # the metrics' termination once the episode has ended
+        self._now = episode.replay.state(0.0) if episode.replay is not None else None
+        episode.robot.reset(sc.robot.start.v_mps, sc.robot.start.w_radps)
+
+        def begin() -> None:
+            if self._now is not None:
+                episode.bodies.apply(self._now)
+            mujoco.mj_forward(episode.world.model, episode.world.data)
+            episode._check_start(self._now)
+            self._observe()
+
+        self._guarded(begin)
+
+    def _observe(self) -> None:
+        if self.step % self.episode.scenario.lidar_every == 0:
+            self._scan = self.episode.lidar.scan()
+        self.observation = self.episode.observations.observe(self.t_s, self._scan)
+
+    def act(self, cmd: papi.Command, info: papi.PlanInfo | None = None) -> None:
+        """Apply `cmd` at this control step and go on to the next (see the class)."""
+        if self.observation is None:
+            raise RuntimeError("the episode has ended; start another")
+        self._guarded(lambda: self._act(cmd, info if info is not None else papi.PlanInfo()))
+
+    def view(self, command: papi.Command, info: papi.PlanInfo) -> StepView:
+        """The current control step as observers see it, with this command and plan."""
+        if self.observation is None:
+            raise RuntimeError("the episode has ended")
+        now, ep = self._now, self.episode
+        people_xy, heading, visible = (now.xy, now.heading_rad, now.visible) if now is not None else _NO_PEOPLE
+        return StepView(
+            self.step, self.t_s, self.observation, command, info, ep.world, ep.people_ids, people_xy, heading, visible
+        )
+
+    def _act(self, cmd: papi.Command, info: papi.PlanInfo) -> None:
+        ep, obs, now = self.episode, self.observation, self._now
+        model, data = ep.world.model, ep.world.data
+        applied = ep._apply(cmd, self.t_s, self.step)
+        view = self.view(applied, info)
+        done = ep.metrics.update(
+            self.t_s, obs.pose_world[:2], ep.robot.tilt_rad(), view.people_xy, view.people_visible, data
+        )
+        for observer in self._observers:
+            observer(view)
+        if self._progress is not None:
+            self._progress(self.t_s)
+        if done is not None or self.step >= self._n_steps:
+            self._finish()
+            return
+        self.step += 1
+        t_next = self.step * ep.scenario.physics.control_period_s
+        if now is not None:
+            following = ep.replay.state(t_next)
+            near = (
+                ep.bodies.near(now, following, obs.pose_world[:2], self._reach_m) if self._first_placed == 0 else None
+            )
+            ep.bodies.begin_interval(now, following, self._fracs, near)
+        for k in range(self._substeps):
+            mujoco.mj_step(model, data)
+            if now is not None and k >= self._first_placed:
+                ep.bodies.place(k - self._first_placed)
+        if now is not None:
+            self._now = following
+        self.t_s = t_next
+        # people were moved after the last mj_step; refresh the kinematics so that rays,
+        # observation and metrics all see the same instant (mj_step recomputes it anyway)
+        mujoco.mj_kinematics(model, data)
+        _check_physics(data, self._warnings_seen, self.t_s, self.step, ep.scenario.physics.memory_mb)
+        self._observe()
+
+    def _finish(self) -> None:
+        self.observation = None
+        self.done = str(self.episode.metrics.termination)
+
+    def _guarded(self, action: Callable[[], None]) -> None:
+        sc = self.episode.scenario
+        try:
+            action()
+        except PhysicsError as e:
+            self.episode.metrics.fail(self.t_s, "physics_error", e.failure.as_dict())
+            self._finish()
+        except mujoco.FatalError as e:
+            # MuJoCo's arena can also run out before any contact is counted (the collision pass's
+            # scratch space grows with the geoms in a crowd): the same shortage, the same fix
+            if "out of memory" not in str(e):
+                raise
+            failure = Failure(
+                "out_of_memory",
+                self.t_s,
+                self.step,
+                f"MuJoCo ran out of memory: {str(e).splitlines()[0]}",
+                scenario_mod.memory_fix(sc.physics.memory_mb),
+            )
+            self.episode.metrics.fail(self.t_s, "physics_error", failure.as_dict())
+            self._finish()
+
+    def result(self, plan_ms: list[float] | None = None) -> EpisodeResult:
+        """The metrics and the exact physics state now (at the end, once `observation` is None)."""
+        model, data = self.episode.world.model, self.episode.world.data
+        final = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
+        mujoco.mj_getState(model, data, final, mujoco.mjtState.mjSTATE_INTEGRATION)
+        return EpisodeResult(self.episode.metrics.summary(), final, list(plan_ms or []))
 
 
 def _min_contact_timeconst(model: mujoco.MjModel, geoms: np.ndarray) -> float:

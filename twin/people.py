@@ -368,8 +368,8 @@ class PeopleBodies:
         # substep; the others, and all of an intangible crowd, only at control steps, where rays look
         touching = (model.geom_contype[limbs] != 0) | (model.geom_conaffinity[limbs] != 0)
         self._swinging = np.flatnonzero(touching.any(axis=0)) if p else np.zeros(0, np.int64)
-        swinging = limbs[:, self._swinging]
-        self._swing_pos, self._swing_quat = _Rows(model.geom_pos, swinging), _Rows(model.geom_quat, swinging)
+        self._limb_geoms = limbs
+        self._swing_rows = np.zeros(0, np.int64)  # the geoms posed at every substep of this interval
         self._end: PeopleState | None = None  # the last interval's end, and its poses (`_place`)
         self._placed_end: tuple | None = None
         self._buffers: dict[str, np.ndarray] = {}
@@ -403,9 +403,13 @@ class PeopleBodies:
             self._model.geom_group[self._geoms] = np.where(on, names.GROUP_PEOPLE, names.GROUP_PARKED)
             self._grouped = visible.copy()
 
-    def begin_interval(self, start: PeopleState, end: PeopleState, fracs: np.ndarray) -> None:
+    def begin_interval(
+        self, start: PeopleState, end: PeopleState, fracs: np.ndarray, near: np.ndarray | None = None
+    ) -> None:
         """Prepare `place(k)` for one control interval, from `start` to `end`: people a fraction
-        `fracs[k]` through it (increasing, in (0, 1]; at 1, exactly `end`).
+        `fracs[k]` through it (increasing, in (0, 1]; at 1, exactly `end`). `near` (P,) bool: whose
+        limbs can touch the robot in the interval (`near`; None: anyone's); the others' limbs take
+        their new pose at its end, where rays and metrics look at them.
 
         Between two control steps people move linearly from their start to their end poses,
         which is exact for a capsule when the interval lies within one sample segment (the replay
@@ -432,8 +436,10 @@ class PeopleBodies:
             # the body's and the swinging limbs' quaternions, interpolated together: (S, N, 4), N = P + P J',
             # each divided by its norm, |q0 + f dq|^2 = |q0|^2 + f (2 q0.dq + f |dq|^2), a quadratic in f
             p, j = self._ids.size, len(self._figure.limbs)
+            chosen = np.flatnonzero(both[:, 0] if near is None else both[:, 0] & near)
+            self._swing_rows = self._limb_geoms[chosen][:, self._swinging].reshape(-1)
             sw_pos0, sw_pos1, sw_quat0, sw_quat1 = (
-                a.reshape(p, j, -1)[:, self._swinging].reshape(-1, a.shape[1])
+                a.reshape(p, j, -1)[chosen][:, self._swinging].reshape(-1, a.shape[1])
                 for a in (limb_pos0, limb_pos1, limb_quat0, limb_quat1)
             )
             q0 = np.concatenate([quat0, sw_quat0])
@@ -447,7 +453,13 @@ class PeopleBodies:
             np.sqrt(norm, out=norm)
             q /= norm[:, :, None]
             self._at_quat = q
-            self._at_swing_pos = sw_pos0 + inner * (sw_pos1 - sw_pos0)  # (S, P J', 3)
+            self._at_swing_pos = sw_pos0 + inner * (sw_pos1 - sw_pos0)  # (S, chosen J', 3)
+
+    def near(self, start: PeopleState, end: PeopleState, xy: np.ndarray, radius_m: float) -> np.ndarray:
+        """(P,) bool: the people on stage through the interval whose path from `start` to `end` may come
+        within `radius_m` of `xy` (their distance at the start, less how far they go)."""
+        d = np.linalg.norm(start.xy - xy, axis=1) - np.linalg.norm(end.xy - start.xy, axis=1)
+        return start.visible & end.visible & (d <= radius_m)
 
     def _buffer(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
         """A scratch array kept across intervals (a fresh one per interval would be paged in anew each time)."""
@@ -465,9 +477,9 @@ class PeopleBodies:
         if self._figure.limbs:
             p = self._ids.size
             self._body_quat.write(self._at_quat[k, :p])
-            if self._swinging.size:
-                self._swing_pos.write(self._at_swing_pos[k])
-                self._swing_quat.write(self._at_quat[k, p:])
+            if self._swing_rows.size:
+                self._model.geom_pos[self._swing_rows] = self._at_swing_pos[k]
+                self._model.geom_quat[self._swing_rows] = self._at_quat[k, p:]
 
 
 class _Rows:

@@ -461,7 +461,7 @@ def _relative_pose(data: mujoco.MjData, body: int, root: int) -> tuple[np.ndarra
 class Video:
     """Turns control-step Snapshots (pushed in time order) into frames at `options.fps`, written to `writer`."""
 
-    def __init__(self, renderer: SceneRenderer, writer: VideoWriter, label: str) -> None:
+    def __init__(self, renderer: SceneRenderer, writer: VideoWriter | None, label: str) -> None:
         self.renderer, self.writer, self.label = renderer, writer, label
         self.fps = renderer.options.fps
         self.frames = 0  # frames written so far; frame k shows t = k / fps
@@ -480,11 +480,26 @@ class Video:
             while self.frames / self.fps < snap.t_s - EPS_S:
                 frac = min(max((self.frames / self.fps - a.t_s) / span, 0.0), 1.0)
                 self._emit(interpolate(a, snap, frac))
-        else:
+        self.record(snap)
+
+    def record(self, snap: Snapshot) -> None:
+        """Take the next control step into the trail and the caption's statistics, rendering nothing
+        (`push` renders the frames before it; `still` the step itself)."""
+        if self._first is None:
             self._first = snap
         self._update_stats(snap)
         self._trail.append(snap.base_pos[:2].copy())
         self._last = snap
+
+    def still(self, snap: Snapshot | None = None) -> np.ndarray:
+        """The frame (H, W, 3) of `snap` (default: the last control step taken) after the steps taken,
+        written nowhere (a Gymnasium render())."""
+        snap = snap if snap is not None else self._last
+        if snap is None:
+            raise ValueError("no control step to render")
+        first = self._first if self._first is not None else snap
+        trail = np.array(self._trail + [snap.base_pos[:2]])
+        return self.renderer.render(snap, first, trail, self._caption(snap, snap.t_s))
 
     def finish(self) -> int:
         """Render the frame at the last control step if it lies on the frame grid; returns the frame count."""
@@ -671,29 +686,14 @@ def mp4_complete(path: Path) -> bool:
 # ---- sources ------------------------------------------------------------------------------------
 
 
-class LiveVideo:
-    """The step observer for `twin run --video`: a Video fed from an episode's StepViews.
+class Snapshots:
+    """Snapshots of an episode's StepViews, in order (the scan's hits are kept between scans)."""
 
-    Use as a context manager around `Episode.run(step_observers=(video,))`; on leaving, the last
-    frame is rendered and the file finished (also after Ctrl-C or SIGTERM turned into an
-    exception), or the temporary file is discarded after any other error.
-    """
-
-    def __init__(self, episode: Episode, path: Path, options: VideoOptions) -> None:
-        self._lidar_every = episode.scenario.lidar_every
+    def __init__(self, lidar_every: int) -> None:
+        self._lidar_every = lidar_every
         self._hits: np.ndarray | None = None
-        renderer = SceneRenderer(episode.world, episode.scenario, options, episode.people_ids)
-        try:
-            writer = VideoWriter(path, options.width, options.height, options.fps, options.crf, options.preset)
-        except BaseException:
-            renderer.close()
-            raise
-        self.video = Video(renderer, writer, f"{episode.scenario.name} ({episode.scenario.planner.name})")
 
-    def __call__(self, view: StepView) -> None:
-        self.video.push(self.snapshot(view))
-
-    def snapshot(self, view: StepView) -> Snapshot:
+    def __call__(self, view: StepView) -> Snapshot:
         """A Snapshot of a StepView (reads the episode's data, writes nothing)."""
         world, obs, info = view.world, view.observation, view.info
         d = world.data
@@ -712,6 +712,28 @@ class LiveVideo:
             predictions_world=_copy(info.predictions_world),
             scan_hits_world=self._hits,
         )
+
+
+class LiveVideo:
+    """The step observer for `twin run --video`: a Video fed from an episode's StepViews.
+
+    Use as a context manager around `Episode.run(step_observers=(video,))`; on leaving, the last
+    frame is rendered and the file finished (also after Ctrl-C or SIGTERM turned into an
+    exception), or the temporary file is discarded after any other error.
+    """
+
+    def __init__(self, episode: Episode, path: Path, options: VideoOptions) -> None:
+        self.snapshot = Snapshots(episode.scenario.lidar_every)
+        renderer = SceneRenderer(episode.world, episode.scenario, options, episode.people_ids)
+        try:
+            writer = VideoWriter(path, options.width, options.height, options.fps, options.crf, options.preset)
+        except BaseException:
+            renderer.close()
+            raise
+        self.video = Video(renderer, writer, f"{episode.scenario.name} ({episode.scenario.planner.name})")
+
+    def __call__(self, view: StepView) -> None:
+        self.video.push(self.snapshot(view))
 
     @property
     def path(self) -> Path:

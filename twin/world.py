@@ -151,6 +151,17 @@ def build(scenario: Scenario, people_count: int) -> World:
 SCAN_MARGIN_M = 0.1
 
 
+def set_constants(world: World) -> None:
+    """`mj_setConst` for a world whose start pose (qpos0) changed: it recomputes the model's derived
+    constants, among them the geom frame flags and the bounding-volume trees that `_let_limbs_swing`
+    set for swinging limbs, so those are set again."""
+    model = world.model
+    mujoco.mj_setConst(model, world.data)
+    if world.figure.limbs and len(world.person_geoms):
+        bodies = model.geom_bodyid[world.person_geoms[:, 0]]
+        _let_limbs_swing(model, bodies, world.person_geoms, world.figure)
+
+
 def _let_limbs_swing(model: mujoco.MjModel, bodies: np.ndarray, geoms: np.ndarray, figure: Figure) -> None:
     """Make the compiled model follow limbs that PeopleBodies turns by their geom poses.
 

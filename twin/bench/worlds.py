@@ -66,5 +66,5 @@ def _start(world: world_mod.World, start: scenario_mod.RobotStart) -> None:
     mujoco.mju_normalize4(model.qpos0[adr + 3 : adr + 7])  # as the compiler normalizes a body's quat
     # the compiler derives constants at qpos0 (the solver's inverse weights among them): recomputed here for
     # this start, as compiling the episode's own world would
-    mujoco.mj_setConst(model, data)
+    world_mod.set_constants(world)
     mujoco.mj_resetData(model, data)

@@ -1,0 +1,315 @@
+"""Gymnasium environments of the twin: the real episode loop (MuJoCo physics, replayed people, lidar)
+driven by an agent's actions instead of a planner. Importing this module registers the ids.
+
+    import gymnasium, twin.gym
+    env = gymnasium.make("LoCoBotTwin/Scenario-v0", scenario="scenarios/default.yaml")
+    env = gymnasium.make("LoCoBotTwin/UnivBench-v0", split="tune")   # the bench's takeovers; "test" to evaluate
+
+One environment step is `steps_per_action` control steps (default 4: 0.4 s, the dataset's step and the
+authors' RL step) with the action held. The episode is `twin.episode.Run`, the loop `twin run` uses, so
+for the same scenario and commands its metrics are `twin run`'s (tests/test_gym.py).
+
+- **Action**: (2,) in [-1, 1]: v = a0 x v_max, w = a1 x w_max, then the robot's own limits (v_min = 0)
+  and its acceleration limits (the dynamic window), as the protocol's step 5 demands.
+- **Observation** (`Dict`): `robot` (4,): v, w measured, the goal in the robot frame (x forward, y
+  left); `robot_history` (T, 2) and `robot_history_mask` (T,): the robot's own past positions in the
+  robot frame (T = people.history_steps, 8, 0.4 s apart, index -1 now); `people` (N, T, 2) and
+  `people_mask` (N, T): the `people` (default 5) nearest tracked people within `people_radius_m`
+  (default 5 m) now, nearest first, their observed histories in the robot frame, zero where unknown
+  (the paper's RL state); `scan` (R,) with `lidar=True`: the ranges, range_max_m where no return.
+- **Reward** (the authors', human_maze_gym/social_nav_env.py in GitHub Mirorrn/Navigating-the-Human-Maze,
+  per environment step): progress 0.5 (1 - |p - g| / |s - g|) (s the start, g the goal), plus a risk
+  term, the least of 0 and, over the people within 6 m, -1.5 (1 - sigmoid(6.8 (d - 0.4))) + 0.2, d the
+  centre distance (the authors' takes the least over five slots, 0 for one farther than 6 m or empty,
+  which is this whenever one of the five is); on reaching the goal (within goal.tolerance_m) +20
+  instead, on a collision (a centre distance below 0.21 m, the paper's threshold) -25, at the timeout
+  -77.
+- **Ends**: `terminated` at the goal, a collision (`end_on_collision`, default true, as the authors
+  trained), the robot tipped over; `truncated` at the scenario's timeout or a physics error (not a
+  state of the task). `info` holds `t_s`, and at the end the episode's metrics (`twin run`'s
+  metrics.json fields) and `end` (goal, collision, tipped_over, timeout, physics_error).
+- **render()**: `render_mode="rgb_array"`: the frame of the current step through the twin's renderer.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium import spaces
+
+import planner.api as papi
+from twin import episode as episode_mod
+from twin import scenario as scenario_mod
+
+PROGRESS_WEIGHT = 0.5
+RISK_WEIGHT, RISK_OFFSET, RISK_SLOPE_PER_M, RISK_CENTRE_M, RISK_RANGE_M = -1.5, 0.2, 6.8, 0.4, 6.0
+GOAL_REWARD, COLLISION_PENALTY, TIMEOUT_PENALTY = 20.0, -25.0, -77.0
+_DEFAULT_HISTORY = scenario_mod.People.model_fields["history_steps"].default
+
+
+class TwinEnv(gymnasium.Env):
+    """The environment over episodes that subclasses build (`_build`); see the module's docstring."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        *,
+        steps_per_action: int = 4,
+        people: int = 5,
+        people_radius_m: float = 5.0,
+        lidar: bool = False,
+        end_on_collision: bool = True,
+        render_mode: str | None = None,
+        camera: str = "overview",
+        width: int = 480,
+        height: int = 360,
+    ) -> None:
+        if steps_per_action < 1:
+            raise ValueError(f"steps_per_action must be >= 1, got {steps_per_action}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode {render_mode!r}: this environment renders rgb_array frames only")
+        self.steps_per_action, self.people, self.people_radius_m = steps_per_action, people, people_radius_m
+        self.end_on_collision, self.render_mode = end_on_collision, render_mode
+        self._video_options = (camera, width, height)
+        from twin.bench.worlds import WorldCache
+
+        self._worlds = WorldCache(maxsize=8)  # compiled worlds reused across resets (bit-identical episodes)
+        self._run: episode_mod.Run | None = None
+        self._over = True  # the task has ended (the episode may still run on after a collision)
+        self._video: Any = None
+        self._snapshots: Any = None
+        t, lidar_settings, self._limits = self._settings()
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        space = {
+            "robot": spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32),
+            "robot_history": spaces.Box(-np.inf, np.inf, shape=(t, 2), dtype=np.float32),
+            "robot_history_mask": spaces.MultiBinary(t),
+            "people": spaces.Box(-np.inf, np.inf, shape=(people, t, 2), dtype=np.float32),
+            "people_mask": spaces.MultiBinary((people, t)),
+        }
+        if lidar:
+            space["scan"] = spaces.Box(0.0, lidar_settings.range_max_m, shape=(lidar_settings.beams,), dtype=np.float32)
+        self.observation_space = spaces.Dict(space)
+
+    # ---- what subclasses provide ----
+
+    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits]:
+        """What every episode shares: the people's history length, the lidar, the robot's limits."""
+        raise NotImplementedError
+
+    def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
+        """The next episode, from the environment's random generator (`self.np_random`) and `options`."""
+        raise NotImplementedError
+
+    # ---- the Gymnasium API ----
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
+        super().reset(seed=seed)
+        episode_seed = int(self.np_random.integers(0, 2**63 - 1))
+        episode = self._build(episode_seed, dict(options or {}))
+        observers: tuple = ()
+        if self.render_mode == "rgb_array":
+            observers = (self._record_frame,)
+            self._start_video(episode)
+        self._run = episode.start(step_observers=observers)
+        self._start_xy = np.array([episode.scenario.robot.start.x, episode.scenario.robot.start.y])
+        self._goal_xy = np.array([episode.scenario.goal.x, episode.scenario.goal.y])
+        if self._run.observation is None:  # could not start (a physics error at t = 0)
+            raise RuntimeError(f"the episode could not start: {episode.metrics.summary()['error']}")
+        self._over = False
+        return self._observe(self._run.observation), {"t_s": 0.0}
+
+    def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
+        run = self._run
+        if run is None or self._over:
+            raise RuntimeError("call reset() first: the episode has ended")
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        cmd = papi.Command(float(a[0]) * self._limits.v_max_mps, float(a[1]) * self._limits.w_max_radps)
+        last = run.observation
+        for _ in range(self.steps_per_action):
+            run.act(cmd)
+            if run.observation is None or self._collided():
+                break
+        if run.observation is not None:
+            last = run.observation
+        end = self._end()
+        reward = self._reward(last, end)
+        info: dict[str, Any] = {"t_s": run.t_s}
+        if end is not None:
+            info.update(run.episode.metrics.summary(), end=end)
+            self._over = True
+        terminated = end in ("goal", "collision", "tipped_over")
+        truncated = end in ("timeout", "physics_error")
+        return self._observe(last), reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            return None
+        if self._video is None:
+            raise RuntimeError("call reset() first")
+        run = self._run
+        if run.observation is None:  # the episode has ended: its last control step
+            return self._video.still()
+        velocity = run.observation.velocity
+        return self._video.still(self._snapshots(run.view(papi.Command(*velocity), papi.PlanInfo())))
+
+    def close(self) -> None:
+        if self._video is not None:
+            self._video.renderer.close()
+            self._video = None
+
+    # ---- the parts ----
+
+    def _collided(self) -> bool:
+        return self.end_on_collision and self._run.episode.metrics.first_collision_021_s is not None
+
+    def _end(self) -> str | None:
+        run = self._run
+        if run.observation is None:
+            return run.done
+        return "collision" if self._collided() else None
+
+    def _reward(self, obs: papi.Observation, end: str | None) -> float:
+        if end == "goal":
+            return GOAL_REWARD
+        if end == "collision":
+            return COLLISION_PENALTY
+        if end == "timeout":
+            return TIMEOUT_PENALTY
+        start = float(np.linalg.norm(self._start_xy - self._goal_xy))
+        progress = PROGRESS_WEIGHT * (1.0 - float(np.linalg.norm(obs.pose_world[:2] - self._goal_xy)) / start)
+        now = obs.people_valid[:, -1]
+        d = np.linalg.norm(obs.people_xy_world[now, -1] - obs.pose_world[:2], axis=1)
+        d = d[d <= RISK_RANGE_M]
+        risk = RISK_WEIGHT * (1.0 - 1.0 / (1.0 + np.exp(-RISK_SLOPE_PER_M * (d - RISK_CENTRE_M)))) + RISK_OFFSET
+        return progress + min(0.0, float(risk.min(initial=0.0)))
+
+    def _observe(self, obs: papi.Observation) -> dict[str, np.ndarray]:
+        space = self.observation_space
+        n, t = space["people"].shape[:2]
+        goal = obs.to_robot_frame(self._goal_xy)
+        out: dict[str, np.ndarray] = {
+            "robot": np.array([obs.velocity[0], obs.velocity[1], goal[0], goal[1]], dtype=np.float32)
+        }
+        if obs.robot_xy_history_world is not None:
+            mask = obs.robot_history_valid.astype(np.int8)
+            out["robot_history"] = (obs.to_robot_frame(obs.robot_xy_history_world) * mask[:, None]).astype(np.float32)
+            out["robot_history_mask"] = mask
+        else:
+            out["robot_history"], out["robot_history_mask"] = np.zeros((t, 2), np.float32), np.zeros(t, np.int8)
+        people, people_mask = np.zeros((n, t, 2), np.float32), np.zeros((n, t), np.int8)
+        now = obs.people_valid[:, -1]
+        d = np.where(now, np.linalg.norm(obs.people_xy_world[:, -1] - obs.pose_world[:2], axis=1), np.inf)
+        chosen = [i for i in np.argsort(d, kind="stable")[:n] if d[i] <= self.people_radius_m]
+        for k, i in enumerate(chosen):
+            valid = obs.people_valid[i]
+            people[k] = obs.to_robot_frame(obs.people_xy_world[i]) * valid[:, None]
+            people_mask[k] = valid
+        out["people"], out["people_mask"] = people, people_mask
+        if "scan" in space.spaces:
+            r = obs.scan_ranges_m
+            out["scan"] = np.where(np.isfinite(r) & (r > 0), np.minimum(r, obs.scan_range_max_m), obs.scan_range_max_m)
+            out["scan"] = np.where(np.isneginf(r), 0.0, out["scan"]).astype(np.float32)
+        return out
+
+    def _start_video(self, episode: episode_mod.Episode) -> None:
+        from twin import gl, render
+
+        gl.select_backend()
+        self.close()
+        camera, width, height = self._video_options
+        options = render.VideoOptions(camera=camera, width=width, height=height)
+        renderer = render.SceneRenderer(episode.world, episode.scenario, options, episode.people_ids)
+        self._video = render.Video(renderer, None, f"{episode.scenario.name} (agent)")
+        self._snapshots = render.Snapshots(episode.scenario.lidar_every)
+
+    def _record_frame(self, view: episode_mod.StepView) -> None:
+        self._video.record(self._snapshots(view))
+
+
+class ScenarioEnv(TwinEnv):
+    """`LoCoBotTwin/Scenario-v0`: episodes of one scenario file; `reset(seed)` seeds the lidar noise and
+    the planner generators in place of the file's `seed` (the people are the file's)."""
+
+    def __init__(self, scenario: str | Path, data_dir: str | Path | None = None, **kwargs: Any) -> None:
+        from twin import scenes
+
+        sc, self._path = scenario_mod.load(scenario)
+        self._data_dir = scenario_mod.data_dir_of(Path(data_dir) if data_dir is not None else None)
+        self._scenario = scenes.resolve(sc, self._path, self._data_dir)
+        super().__init__(**kwargs)
+
+    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits]:
+        sc = self._scenario
+        history = sc.people.history_steps if sc.people is not None else _DEFAULT_HISTORY
+        return history, sc.lidar, sc.robot.limits
+
+    def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}: this environment takes none")
+        sc = self._scenario.model_copy(update={"seed": seed})
+        return episode_mod.Episode.build(sc, self._path, self._data_dir, world_factory=self._worlds)
+
+
+class UnivBenchEnv(TwinEnv):
+    """`LoCoBotTwin/UnivBench-v0`: the bench protocol's takeovers (`twin.bench`): the robot replaces a
+    person at a window's takeover and walks to where they were 19.6 s later, people intangible, as
+    the paper. `split`: "tune" (default; the training recordings ZARA and uni_examples, never the
+    test), "tune-dense", "scenes" or "test" (the paper's 412 UNIV windows, to evaluate).
+    `reset(seed)` draws a window and a candidate; `options={"window": i, "rep": r}` takes window i
+    of the split and the bench's own pick for repetition r (`twin.bench.picks.pick` with the bench
+    seed `options.get("bench_seed", 0)`), the episode a `twin bench` row ran."""
+
+    def __init__(
+        self, split: str = "tune", data_dir: str | Path | None = None, tangible: bool = False, **kwargs: Any
+    ) -> None:
+        from twin.bench import windows
+
+        if split not in windows.SPLITS:
+            raise ValueError(f"split {split!r}: choose one of {', '.join(windows.SPLITS)}")
+        given = scenario_mod.data_dir_of(Path(data_dir) if data_dir is not None else None)
+        if given is None:
+            raise ValueError("the bench replays ETH/UCY recordings; pass data_dir= or set TWIN_DATA=DIR")
+        scenario_mod.check_data_dir(given.resolve())
+        self._data_dir, self.split, self.tangible = given.resolve(), split, tangible
+        self._windows = windows.split_windows(self._data_dir, split)
+        super().__init__(**kwargs)
+
+    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits]:
+        return _DEFAULT_HISTORY, scenario_mod.Lidar(), scenario_mod.Limits()  # the bench's scenarios keep them
+
+    def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
+        from twin.bench import episodes, picks, windows
+
+        unknown = set(options) - {"window", "rep", "bench_seed"}
+        if unknown:
+            raise ValueError(f"unknown reset options {sorted(unknown)}: window, rep, bench_seed")
+        if "window" in options:
+            i = int(options["window"])
+            if not 0 <= i < len(self._windows):
+                raise ValueError(f"window {i} is not among the {self.split} split's {len(self._windows)}")
+            window = self._windows[i]
+            ped = picks.pick(window, int(options.get("bench_seed", 0)), int(options.get("rep", 0)))
+        else:
+            window = self._windows[int(self.np_random.integers(len(self._windows)))]
+            ped = int(window.candidates[int(self.np_random.integers(len(window.candidates)))])
+        built = episodes.build(
+            window,
+            ped,
+            "constant",
+            {},
+            tangible=self.tangible,
+            seed=seed,
+            data_dir=self._data_dir,
+            scenes=windows.SPLITS[self.split].scenes,
+            world_factory=self._worlds,
+        )
+        return built.episode
+
+
+gymnasium.register(id="LoCoBotTwin/Scenario-v0", entry_point="twin.gym:ScenarioEnv")
+gymnasium.register(id="LoCoBotTwin/UnivBench-v0", entry_point="twin.gym:UnivBenchEnv")
