@@ -1,8 +1,9 @@
 """People's bodies: the episode loop with legged people against capsules, for 10, 40 and 100 people.
 
 Prints one JSON object. Each crowd walks circles around the robot (radii 2-9 m, 1.0-1.5 m/s, so every
-person is on stage, inside the lidar's range and moving: the gait runs for all of them), with a robot
-that stands at the centre (the `constant` planner's default command, zero; nobody touches it): the
+person is on stage, inside the lidar's range and moving: the gait runs for all of them, and nobody
+comes within reach of the robot, so no one's legs swing between control steps: `PeopleBodies.near`),
+with a robot that stands at the centre (the `constant` planner's default command, zero; nobody touches it): the
 twin's own loop cost, physics, people, lidar, observation, metrics, without contacts. For each count
 and each of `tangible: true` (the default: people are placed at every physics substep and collide)
 and `false` (placed at control steps), the loop's median wall time over repeats with `people.body:
