@@ -113,7 +113,7 @@ def test_a_start_at_rest_hashes_as_before_the_start_had_a_speed(tmp_path: Path) 
     doc = json.loads(sc.canonical_json())  # what a log holds: every field
     assert doc["robot"]["start"]["v_mps"] == 0.0 and doc["robot"]["start"]["w_radps"] == 0.0
     # the identity leaves out what every scenario meant before the fields existed
-    del doc["robot"]["start"]["v_mps"], doc["robot"]["start"]["w_radps"], doc["scene"]
+    del doc["robot"]["start"]["v_mps"], doc["robot"]["start"]["w_radps"], doc["scene"], doc["visuals"]
     assert sc.sha256() == hashlib.sha256(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     moving, _ = scenario.load(_scenario(tmp_path, 0.1, 0.0, (0.0, 0.0)))
     assert moving.sha256() != sc.sha256()
