@@ -53,7 +53,8 @@ def test_nan_command_is_an_error_not_a_reset(tmp_path: Path) -> None:
     assert err["kind"] == "non_finite_command"
     assert err["step"] == 5 and err["t_s"] == pytest.approx(0.5)
     assert "nan" in err["message"] and "planner" in err["fix"]
-    assert m["steps"] == 5  # the five good steps were counted, the bad one was not applied
+    # the six states reached were counted (t = 0 to 0.5 s); the bad command at the sixth was not applied
+    assert m["steps"] == 6
 
 
 def test_person_inside_the_robot_at_start(tmp_path: Path) -> None:

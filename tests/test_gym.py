@@ -88,7 +88,8 @@ def test_the_episode_metrics_are_twin_runs_for_the_same_commands(tmp_path: Path)
             break
     sc, p = scenario.load(path)
     ran = Episode.build(sc.model_copy(update={"seed": seed}), p, None).run()
-    assert info["end"] == ran.metrics["termination"] == "timeout" and n == 61  # commands at t = 0, 0.1, ..., 6 s
+    # commands at t = 0, 0.1, ..., 5.9 s; the state at 6 s ends it (twin run's planner is asked once more)
+    assert info["end"] == ran.metrics["termination"] == "timeout" and n == 60 and info["t_s"] == pytest.approx(6.0)
     assert {k: info[k] for k in ran.metrics} == ran.metrics
     env.close()
 
@@ -105,10 +106,9 @@ def test_the_reward_is_the_authors_worked_out_by_hand(tmp_path: Path) -> None:
     env = gymnasium.make("LoCoBotTwin/Scenario-v0", scenario=_standing(tmp_path / "b", (0.0, 1.2)))
     env.reset(seed=0)
     assert env.step(np.zeros(2, np.float32))[1] == pytest.approx(0.0, abs=2e-4)
-    # standing still to the 2 s timeout: five 0.4 s steps reach t = 2 s, and the command there (the
-    # episode's last, as in `twin run`) ends it: -77, truncated
-    rewards = [env.step(np.zeros(2, np.float32)) for _ in range(5)]
-    assert [r[4]["t_s"] for r in rewards] == pytest.approx([0.8, 1.2, 1.6, 2.0, 2.0])
+    # standing still to the 2 s timeout: the fifth 0.4 s step reaches t = 2 s, which ends it: -77, truncated
+    rewards = [env.step(np.zeros(2, np.float32)) for _ in range(4)]
+    assert [r[4]["t_s"] for r in rewards] == pytest.approx([0.8, 1.2, 1.6, 2.0])
     assert [r[1:4] for r in rewards][-1] == (-77.0, False, True) and rewards[-1][4]["end"] == "timeout"
     # a person 1 m ahead on the path: the robot drives into them (a centre distance below 0.21 m)
     env = gymnasium.make("LoCoBotTwin/Scenario-v0", scenario=_standing(tmp_path / "c", (1.0, 0.0), timeout_s=8.0))
@@ -118,6 +118,7 @@ def test_the_reward_is_the_authors_worked_out_by_hand(tmp_path: Path) -> None:
         if terminated or truncated:
             break
     assert (reward, terminated, info["end"]) == (-25.0, True, "collision") and info["collision_021"]
+    assert info["t_s"] == pytest.approx(info["first_collision_021_s"])  # the step ends where it collided
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(np.zeros(2, np.float32))
     # and with nobody there it reaches the goal: +20
@@ -125,11 +126,12 @@ def test_the_reward_is_the_authors_worked_out_by_hand(tmp_path: Path) -> None:
     env.reset(seed=0)
     progress = []
     while True:
-        _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0], np.float32))
+        obs, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0], np.float32))
         progress.append(reward)
         if terminated or truncated:
             break
     assert (reward, terminated, info["end"]) == (20.0, True, "goal") and info["success"]
+    assert np.hypot(*obs["robot"][2:]) <= 0.3  # the observation is the state it ended in, at the goal
     assert all(0 <= r <= 0.5 for r in progress[:-1]) and progress[:-1] == sorted(progress[:-1])
 
 
@@ -170,7 +172,7 @@ def test_render_gives_the_current_frame(tmp_path: Path) -> None:
 
 
 def test_the_bench_environment_replays_a_takeover_of_the_protocol() -> None:
-    from twin.bench import episodes, picks, windows
+    from twin.bench import episodes, picks, runner, windows
 
     d = require_data_dir()
     env = gymnasium.make("LoCoBotTwin/UnivBench-v0", split="test", data_dir=d)
@@ -187,7 +189,16 @@ def test_the_bench_environment_replays_a_takeover_of_the_protocol() -> None:
     train = gymnasium.make("LoCoBotTwin/UnivBench-v0", data_dir=d)
     a, b = train.reset(seed=5)[0], train.reset(seed=5)[0]
     assert _equal(a, b) and train.unwrapped._run.episode.scenario.people.dataset.startswith(("zara", "univ/"))
+    assert ep.scenario.seed == runner.episode_seed(0, 1, w)  # the bench row's own episode
     with pytest.raises(ValueError, match="window 999 is not among"):
         env.reset(options={"window": 999})
+    # on the scenes split, zara01's ped 90 walked along the shop front: the robot does not fit there
+    scenes = gymnasium.make("LoCoBotTwin/UnivBench-v0", split="scenes", data_dir=d)
+    w = windows.split_windows(d, "scenes")[44]
+    assert (w.file, w.candidates) == ("zara1/test/crowds_zara01.txt", (90,))
+    with pytest.raises(RuntimeError, match="cannot start: .*robot_inside_obstacle"):
+        scenes.reset(options={"window": 44})
+    for seed in range(20):  # drawn by the environment, such a start is drawn again
+        scenes.reset(seed=seed)
     with pytest.raises(ValueError, match="split 'nope'"):
         gymnasium.make("LoCoBotTwin/UnivBench-v0", split="nope", data_dir=d)

@@ -243,11 +243,13 @@ class Episode:
 class Run:
     """An episode in progress, one control step per command.
 
-    `observation` is what a controller sees now (None once the episode has ended); `act(cmd, info)`
-    applies its command, updates the metrics, shows the step to the observers and, unless the episode
-    ends there, runs the physics to the next control step, scans and observes. `Episode.run` drives it
-    with the scenario's planner; `twin.gym` with an agent's actions. A physics error ends it, recorded
-    in the metrics as in any episode.
+    At each control step the run scans, observes and updates the metrics on arriving; `observation` is
+    what a controller sees then, and `ending` the metrics' termination when this step is the last
+    (the goal, the timeout, tipped over). `act(cmd, info)` applies the command and shows the step to
+    the observers; unless the step was the last, it runs the physics to the next one. After the last
+    step's command, or a physics error (recorded in the metrics as in any episode), `observation` is
+    None and `done` the termination. `Episode.run` drives it with the scenario's planner; `twin.gym`
+    with an agent's actions.
     """
 
     def __init__(
@@ -268,6 +270,7 @@ class Run:
         self._scan: np.ndarray | None = None
         self.step, self.t_s = 0, 0.0
         self.observation: papi.Observation | None = None
+        self.ending: str | None = None  # the termination, when the current step is the episode's last
         self.done: str | None = None  # the metrics' termination once the episode has ended
         self._now = episode.replay.state(0.0) if episode.replay is not None else None
         episode.robot.reset(sc.robot.start.v_mps, sc.robot.start.w_radps)
@@ -277,14 +280,21 @@ class Run:
                 episode.bodies.apply(self._now)
             mujoco.mj_forward(episode.world.model, episode.world.data)
             episode._check_start(self._now)
-            self._observe()
+            self._arrive()
 
         self._guarded(begin)
 
-    def _observe(self) -> None:
-        if self.step % self.episode.scenario.lidar_every == 0:
-            self._scan = self.episode.lidar.scan()
-        self.observation = self.episode.observations.observe(self.t_s, self._scan)
+    def _arrive(self) -> None:
+        """Scan (at the lidar's rate), observe and account for the current control step."""
+        ep = self.episode
+        if self.step % ep.scenario.lidar_every == 0:
+            self._scan = ep.lidar.scan()
+        obs = self.observation = ep.observations.observe(self.t_s, self._scan)
+        now = self._now
+        people_xy, visible = (now.xy, now.visible) if now is not None else (_NO_PEOPLE[0], _NO_PEOPLE[2])
+        self.ending = ep.metrics.update(
+            self.t_s, obs.pose_world[:2], ep.robot.tilt_rad(), people_xy, visible, ep.world.data
+        )
 
     def act(self, cmd: papi.Command, info: papi.PlanInfo | None = None) -> None:
         """Apply `cmd` at this control step and go on to the next (see the class)."""
@@ -307,14 +317,11 @@ class Run:
         model, data = ep.world.model, ep.world.data
         applied = ep._apply(cmd, self.t_s, self.step)
         view = self.view(applied, info)
-        done = ep.metrics.update(
-            self.t_s, obs.pose_world[:2], ep.robot.tilt_rad(), view.people_xy, view.people_visible, data
-        )
         for observer in self._observers:
             observer(view)
         if self._progress is not None:
             self._progress(self.t_s)
-        if done is not None or self.step >= self._n_steps:
+        if self.ending is not None or self.step >= self._n_steps:
             self._finish()
             return
         self.step += 1
@@ -336,7 +343,7 @@ class Run:
         # observation and metrics all see the same instant (mj_step recomputes it anyway)
         mujoco.mj_kinematics(model, data)
         _check_physics(data, self._warnings_seen, self.t_s, self.step, ep.scenario.physics.memory_mb)
-        self._observe()
+        self._arrive()
 
     def _finish(self) -> None:
         self.observation = None

@@ -6,8 +6,9 @@ driven by an agent's actions instead of a planner. Importing this module registe
     env = gymnasium.make("LoCoBotTwin/UnivBench-v0", split="tune")   # the bench's takeovers; "test" to evaluate
 
 One environment step is `steps_per_action` control steps (default 4: 0.4 s, the dataset's step and the
-authors' RL step) with the action held. The episode is `twin.episode.Run`, the loop `twin run` uses, so
-for the same scenario and commands its metrics are `twin run`'s (tests/test_gym.py).
+authors' RL step) with the action held, fewer where the task ends within it. The episode is
+`twin.episode.Run`, the loop `twin run` uses, so for the same scenario and commands its metrics are
+`twin run`'s (tests/test_gym.py); the returned observation is the state the step ended in.
 
 - **Action**: (2,) in [-1, 1]: v = a0 x v_max, w = a1 x w_max, then the robot's own limits (v_min = 0)
   and its acceleration limits (the dynamic window), as the protocol's step 5 demands.
@@ -16,18 +17,25 @@ for the same scenario and commands its metrics are `twin run`'s (tests/test_gym.
   robot frame (T = people.history_steps, 8, 0.4 s apart, index -1 now); `people` (N, T, 2) and
   `people_mask` (N, T): the `people` (default 5) nearest tracked people within `people_radius_m`
   (default 5 m) now, nearest first, their observed histories in the robot frame, zero where unknown
-  (the paper's RL state); `scan` (R,) with `lidar=True`: the ranges, range_max_m where no return.
+  (the paper's RL state); `scan` (R,) with `lidar=True`: the ranges, range_max_m where nothing
+  returned and 0 where a return was nearer than range_min_m.
 - **Reward** (the authors', human_maze_gym/social_nav_env.py in GitHub Mirorrn/Navigating-the-Human-Maze,
   per environment step): progress 0.5 (1 - |p - g| / |s - g|) (s the start, g the goal), plus a risk
   term, the least of 0 and, over the people within 6 m, -1.5 (1 - sigmoid(6.8 (d - 0.4))) + 0.2, d the
-  centre distance (the authors' takes the least over five slots, 0 for one farther than 6 m or empty,
-  which is this whenever one of the five is); on reaching the goal (within goal.tolerance_m) +20
-  instead, on a collision (a centre distance below 0.21 m, the paper's threshold) -25, at the timeout
-  -77.
-- **Ends**: `terminated` at the goal, a collision (`end_on_collision`, default true, as the authors
-  trained), the robot tipped over; `truncated` at the scenario's timeout or a physics error (not a
-  state of the task). `info` holds `t_s`, and at the end the episode's metrics (`twin run`'s
-  metrics.json fields) and `end` (goal, collision, tipped_over, timeout, physics_error).
+  centre distance (negative within 0.68 m; the authors' takes the least over five slots, 0 for one
+  farther than 6 m or empty, which is this whenever one of the five is). Where the task ends, instead:
+  +20 at the goal (within the scenario's goal.tolerance_m: 0.3 m in the bench's takeovers, the twin's;
+  the authors' is 0.5 m), -25 at a collision (`end_on_collision`) or tipped over, -77 at the timeout,
+  0 at a physics error.
+- **Ends**: `terminated` at the goal, a collision (a centre distance below 0.21 m, the paper's threshold,
+  after the start: none is counted at the takeover instant, as in the authors' code; with
+  `end_on_collision`, the default, as the authors trained), tipped over; `truncated` at the
+  scenario's timeout (Gymnasium's time limit; the authors' code marks it done, so an algorithm that
+  wants their reading treats it as terminal) or a physics error (no state of the task). `info` holds
+  `t_s`, and at the end the episode's metrics (`twin run`'s metrics.json fields) and `end` (goal,
+  collision, tipped_over, timeout, physics_error).
+- **reset()**: a start the physics refuses (the robot inside an obstacle, or a tangible person inside
+  the robot) is drawn again where the environment drew it, and an error where the caller chose it.
 - **render()**: `render_mode="rgb_array"`: the frame of the current step through the twin's renderer.
 """
 
@@ -43,11 +51,37 @@ from gymnasium import spaces
 import planner.api as papi
 from twin import episode as episode_mod
 from twin import scenario as scenario_mod
+from twin.metrics import PAPER_COLLISION_M
 
 PROGRESS_WEIGHT = 0.5
 RISK_WEIGHT, RISK_OFFSET, RISK_SLOPE_PER_M, RISK_CENTRE_M, RISK_RANGE_M = -1.5, 0.2, 6.8, 0.4, 6.0
 GOAL_REWARD, COLLISION_PENALTY, TIMEOUT_PENALTY = 20.0, -25.0, -77.0
+# the step's reward where the task ends there: tipped over counts as a collision (people pushed the robot
+# over); a physics error is no outcome of the task
+END_REWARDS = {
+    "goal": GOAL_REWARD,
+    "collision": COLLISION_PENALTY,
+    "tipped_over": COLLISION_PENALTY,
+    "timeout": TIMEOUT_PENALTY,
+    "physics_error": 0.0,
+}
+COLLISION_M = PAPER_COLLISION_M[0]  # 0.21 m between centres, the paper's (and the bench's) collision
+MAX_DRAWS = 100
 _DEFAULT_HISTORY = scenario_mod.People.model_fields["history_steps"].default
+
+
+class CannotStart(ValueError):
+    """The drawn episode cannot be simulated from its start (the message says why)."""
+
+
+def _collided(obs: papi.Observation) -> bool:
+    """A person's centre within COLLISION_M of the robot's, after the start (the authors count none at
+    the takeover instant: a start beside someone is no collision)."""
+    if obs.t_s <= 0:
+        return False
+    now = obs.people_valid[:, -1]
+    d = np.linalg.norm(obs.people_xy_world[now, -1] - obs.pose_world[:2], axis=1)
+    return bool(d.size and d.min() < COLLISION_M)
 
 
 class TwinEnv(gymnasium.Env):
@@ -109,19 +143,32 @@ class TwinEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
-        episode_seed = int(self.np_random.integers(0, 2**63 - 1))
-        episode = self._build(episode_seed, dict(options or {}))
-        observers: tuple = ()
-        if self.render_mode == "rgb_array":
-            observers = (self._record_frame,)
-            self._start_video(episode)
-        self._run = episode.start(step_observers=observers)
+        options = dict(options or {})
+        for _ in range(MAX_DRAWS):
+            try:
+                episode = self._build(int(self.np_random.integers(0, 2**63 - 1)), options)
+            except CannotStart as e:
+                problem = str(e)
+            else:
+                observers: tuple = ()
+                if self.render_mode == "rgb_array":
+                    observers = (self._record_frame,)
+                    self._start_video(episode)
+                run = episode.start(step_observers=observers)
+                if run.observation is not None:
+                    break
+                error = episode.metrics.summary()["error"]
+                problem = f"{error['message']} ({error['kind']})"
+            # a start the physics refuses (the robot inside an obstacle or a tangible person) or a goal out
+            # of reach: drawn again where the draw was the environment's, else said
+            if not self._redraws(options):
+                raise RuntimeError(f"this episode cannot start: {problem}")
+        else:
+            raise RuntimeError(f"{MAX_DRAWS} draws in a row could not start; the last: {problem}")
+        self._run, self._last_obs, self._over = run, run.observation, False
         self._start_xy = np.array([episode.scenario.robot.start.x, episode.scenario.robot.start.y])
         self._goal_xy = np.array([episode.scenario.goal.x, episode.scenario.goal.y])
-        if self._run.observation is None:  # could not start (a physics error at t = 0)
-            raise RuntimeError(f"the episode could not start: {episode.metrics.summary()['error']}")
-        self._over = False
-        return self._observe(self._run.observation), {"t_s": 0.0}
+        return self._observe(run.observation), {"t_s": 0.0}
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         run = self._run
@@ -129,22 +176,25 @@ class TwinEnv(gymnasium.Env):
             raise RuntimeError("call reset() first: the episode has ended")
         a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
         cmd = papi.Command(float(a[0]) * self._limits.v_max_mps, float(a[1]) * self._limits.w_max_radps)
-        last = run.observation
         for _ in range(self.steps_per_action):
             run.act(cmd)
-            if run.observation is None or self._collided():
+            if self._end() is not None:
                 break
-        if run.observation is not None:
-            last = run.observation
         end = self._end()
-        reward = self._reward(last, end)
-        info: dict[str, Any] = {"t_s": run.t_s}
+        if run.observation is not None:
+            self._last_obs = run.observation  # after a physics error, the last state that was sound
+        reward = self._reward(self._last_obs, end)
+        info: dict[str, Any] = {"t_s": self._last_obs.t_s}
         if end is not None:
             info.update(run.episode.metrics.summary(), end=end)
             self._over = True
         terminated = end in ("goal", "collision", "tipped_over")
         truncated = end in ("timeout", "physics_error")
-        return self._observe(last), reward, terminated, truncated, info
+        return self._observe(self._last_obs), reward, terminated, truncated, info
+
+    def _redraws(self, options: dict[str, Any]) -> bool:
+        """Whether a start that cannot be simulated is drawn again (the environment chose it)."""
+        return False
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -164,22 +214,18 @@ class TwinEnv(gymnasium.Env):
 
     # ---- the parts ----
 
-    def _collided(self) -> bool:
-        return self.end_on_collision and self._run.episode.metrics.first_collision_021_s is not None
-
     def _end(self) -> str | None:
+        """How the task ended at the current control step, if it did."""
         run = self._run
-        if run.observation is None:
-            return run.done
-        return "collision" if self._collided() else None
+        if run.observation is None:  # a physics error (the run stops after an ending step's command)
+            return run.done or "physics_error"
+        if self.end_on_collision and _collided(run.observation):
+            return "collision"
+        return run.ending
 
     def _reward(self, obs: papi.Observation, end: str | None) -> float:
-        if end == "goal":
-            return GOAL_REWARD
-        if end == "collision":
-            return COLLISION_PENALTY
-        if end == "timeout":
-            return TIMEOUT_PENALTY
+        if end in END_REWARDS:
+            return END_REWARDS[end]
         start = float(np.linalg.norm(self._start_xy - self._goal_xy))
         progress = PROGRESS_WEIGHT * (1.0 - float(np.linalg.norm(obs.pose_world[:2] - self._goal_xy)) / start)
         now = obs.people_valid[:, -1]
@@ -262,7 +308,8 @@ class UnivBenchEnv(TwinEnv):
     test), "tune-dense", "scenes" or "test" (the paper's 412 UNIV windows, to evaluate).
     `reset(seed)` draws a window and a candidate; `options={"window": i, "rep": r}` takes window i
     of the split and the bench's own pick for repetition r (`twin.bench.picks.pick` with the bench
-    seed `options.get("bench_seed", 0)`), the episode a `twin bench` row ran."""
+    seed `options.get("bench_seed", 0)`) with the bench's episode seed: the episode a `twin bench` row
+    ran (its metrics; the row's paper metrics are `twin.bench.metrics`')."""
 
     def __init__(
         self, split: str = "tune", data_dir: str | Path | None = None, tangible: bool = False, **kwargs: Any
@@ -283,7 +330,7 @@ class UnivBenchEnv(TwinEnv):
         return _DEFAULT_HISTORY, scenario_mod.Lidar(), scenario_mod.Limits()  # the bench's scenarios keep them
 
     def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
-        from twin.bench import episodes, picks, windows
+        from twin.bench import episodes, picks, runner, windows
 
         unknown = set(options) - {"window", "rep", "bench_seed"}
         if unknown:
@@ -293,22 +340,30 @@ class UnivBenchEnv(TwinEnv):
             if not 0 <= i < len(self._windows):
                 raise ValueError(f"window {i} is not among the {self.split} split's {len(self._windows)}")
             window = self._windows[i]
-            ped = picks.pick(window, int(options.get("bench_seed", 0)), int(options.get("rep", 0)))
+            bench_seed, rep = int(options.get("bench_seed", 0)), int(options.get("rep", 0))
+            ped = picks.pick(window, bench_seed, rep)
+            seed = runner.episode_seed(bench_seed, rep, window)  # the bench row's own lidar noise
         else:
             window = self._windows[int(self.np_random.integers(len(self._windows)))]
             ped = int(window.candidates[int(self.np_random.integers(len(window.candidates)))])
-        built = episodes.build(
-            window,
-            ped,
-            "constant",
-            {},
-            tangible=self.tangible,
-            seed=seed,
-            data_dir=self._data_dir,
-            scenes=windows.SPLITS[self.split].scenes,
-            world_factory=self._worlds,
-        )
+        try:
+            built = episodes.build(
+                window,
+                ped,
+                "constant",
+                {},
+                tangible=self.tangible,
+                seed=seed,
+                data_dir=self._data_dir,
+                scenes=windows.SPLITS[self.split].scenes,
+                world_factory=self._worlds,
+            )
+        except episodes.GoalInObstacle as e:
+            raise CannotStart(str(e)) from None
         return built.episode
+
+    def _redraws(self, options: dict[str, Any]) -> bool:
+        return "window" not in options
 
 
 gymnasium.register(id="LoCoBotTwin/Scenario-v0", entry_point="twin.gym:ScenarioEnv")

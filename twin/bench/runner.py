@@ -206,7 +206,14 @@ def run_job(job: Job, data_dir: Path) -> dict[str, Any]:
         )
     except episodes.GoalInObstacle as e:  # the person's goal lies within the robot's clearance of an obstacle
         be = None
-        row.update({"status": "cannot_start", "error": {"kind": "goal_in_obstacle", "step": 0, "message": str(e)}})
+        error = {
+            "kind": "goal_in_obstacle",
+            "t_s": 0.0,
+            "step": 0,
+            "message": str(e),
+            "fix": "none: the recorded person's goal is out of the robot's reach there; the pick is left out",
+        }
+        row.update({"status": "cannot_start", "error": error})
     t1 = t2 = time.perf_counter()
     if be is not None:
         _torch_one_thread()

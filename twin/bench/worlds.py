@@ -36,6 +36,7 @@ class WorldCache:
             scenario.physics.model_dump_json(),
             None if p is None else (p.radius_m, p.height_m, p.tangible, p.body),
             tuple(o.model_dump_json() for o in scenario.obstacles),
+            tuple(v.model_dump_json() for v in scenario.visuals),
         )
         world = self._worlds.get(key)
         if world is None:
