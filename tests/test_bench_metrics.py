@@ -28,6 +28,7 @@ def _result(**over) -> EpisodeResult:
         "min_person_distance_m": None,
         "success": False,
         "person_contact": False,
+        "obstacle_contact": False,
         "termination": "timeout",
         "sim_time_s": 0.0,
         "steps": 0,
@@ -285,3 +286,27 @@ def test_a_column_added_later_is_rated_over_the_rows_that_have_it() -> None:
     rows = [dict(base), dict(base, tipped_over=True), dict(base, tipped_over=False)]
     (entry,) = summary.summarize(rows).values()
     assert (entry["tipped_over"]["k"], entry["tipped_over"]["n"]) == (1, 2) and entry["success"]["n"] == 3
+
+
+def test_obstacle_contact_is_a_column_and_a_rate_of_the_scenes_split() -> None:
+    from twin.bench import summary
+
+    row = metrics.episode_metrics(
+        _result(obstacle_contact=True), _record([(0.0, 0.0), (0.1, 0.0)]), np.ones(2), 1.0, 0.1
+    )
+    assert row["obstacle_contact"] is True
+
+    def scenes_row(touched: bool | None) -> dict:
+        r = {"split": "scenes", "file": "eth/test/biwi_eth.txt", "planner": "mppi", "params_sha256": "cd" * 32}
+        r.update({k: False for k in summary.RATES}, status="ok", path_ratio=1.0, time_to_goal_05_s=None)
+        if touched is not None:
+            r["obstacle_contact"] = touched
+        return r
+
+    (entry,) = summary.summarize([scenes_row(True), scenes_row(False), scenes_row(False), scenes_row(True)]).values()
+    assert entry["obstacle_contact"]["rate"] == 0.5
+    assert "touched an obstacle 50.0 [" in summary.lines(summary.summarize([scenes_row(True), scenes_row(False)]))[0]
+    # rows written before the column: no rate, and the line says nothing of it
+    old = summary.summarize([scenes_row(None)])
+    assert next(iter(old.values()))["obstacle_contact"]["rate"] is None
+    assert "obstacle" not in summary.lines(old)[0]

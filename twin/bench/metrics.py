@@ -158,6 +158,7 @@ def episode_metrics(
             "min_dist_steps_m": m["min_person_distance_m"],
             "success_twin": bool(m["success"]),
             "person_contact": bool(m["person_contact"]),
+            "obstacle_contact": bool(m["obstacle_contact"]),  # the robot touched a wall (the scenes split)
             "robot_path_m": ratio * person_path_m,
             "person_path_m": float(person_path_m),
             "path_ratio": ratio,

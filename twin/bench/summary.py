@@ -119,6 +119,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, dict[str, Any]]:
             entry[key] = _rate(ran, key, lambda r, key=key: bool(r[key]))
         # the paper's success and no physical contact in the whole episode (a robot geom overlapping a person)
         entry["success_no_contact"] = _rate(ran, "person_contact", lambda r: r["success"] and not r["person_contact"])
+        entry["obstacle_contact"] = _rate(ran, "obstacle_contact", lambda r: r["obstacle_contact"])
         entry["max_fb"] = max_fb(ran)
         times = [r["time_to_goal_05_s"] for r in ran if r["success"]]
         entry["time_to_goal_s_median"] = float(np.median(times)) if times else None
@@ -186,6 +187,11 @@ def lines(summary: dict[str, dict[str, Any]]) -> list[str]:
             + (
                 f"; success without contact {pct(e['success_no_contact'])} %, knocked over {pct(e['tipped_over'])} %"
                 if e.get("tangible")
+                else ""
+            )
+            + (
+                f"; touched an obstacle {pct(e['obstacle_contact'])} %"
+                if e["split"] == "scenes" and e["obstacle_contact"]["rate"] is not None
                 else ""
             )
         )
