@@ -1,10 +1,12 @@
 """One episode, end to end: the control step of ARCHITECTURE.md.
 
-    t = 0: people placed, kinematics, scan, observe, plan, command, metrics
+    t = 0: people placed, kinematics, scan, observe, metrics, plan, command, step observers
     every control period:
       physics substeps with the current command (people moved at every substep, as recorded)
-      kinematics refreshed -> lidar scan (at its own rate) -> observe -> plan -> robot.apply
-      -> metrics -> step observers
+      kinematics refreshed -> lidar scan (at its own rate) -> observe -> metrics -> plan
+      -> robot.apply -> step observers
+The loop is a `Run` (`Episode.start`), one command a control step: `Episode.run` asks the scenario's
+planner for each, `twin.gym` an agent.
 The planner sees only the Observation; the robot is the only writer of controls; the lidar is the
 only ray caster. Step observers (recording, rendering) get read-only access after each step.
 """
