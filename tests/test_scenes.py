@@ -74,6 +74,21 @@ def test_people_do_not_walk_through_the_rebuilt_obstacles(name):
     assert _inside(loaded.obstacles, _samples(data, name)).mean() <= 0.005
 
 
+@pytest.mark.parametrize("name,pixel_m,line_m", [("eth", 0.15, 0.04), ("hotel", 0.24, 0.02)])
+def test_the_rebuilt_eth_and_hotel_obstacles_are_the_dataset_authors_map_png(name, pixel_m, line_m):
+    # map.xml (OpenTraj's) against map.png (the ETH authors'), both ways: every obstacle pixel near an
+    # obstacle (ETH draws its walls wider than 0.2 m; HOTEL's map fills the shelter rebuilt as its
+    # outline), every rebuilt centre line and pole on the pixels; a shifted map is refused
+    data = require_data_dir()
+    loaded, folder = scenes.load(name, data), data / scenes.SCENES[name].originals
+    pixels = scenes.map_png_points(folder, loaded.registration)
+    assert len(pixels) > 5000
+    pixel_gap, line_gap = scenes.map_png_gaps(pixels, loaded.obstacles)
+    assert pixel_gap < pixel_m and line_gap < line_m
+    with pytest.raises(ValueError, match=r"map.png: its obstacles and map.xml's part by 0\.[5-9]"):
+        scenes.check_map_png(pixels + [0.6, 0.0], loaded.obstacles, folder / "map.png")
+
+
 def test_a_misregistered_map_puts_people_inside_it():
     # zara01's shop outline with the pixel convention swapped, and without the fitted transform: both
     # fail the check the shipped registration passes

@@ -30,6 +30,15 @@ bounding box) are dropped: zara01's map.xml also holds zara02's shop front, whic
 Every obstacle is a wall `WALL_THICKNESS_M` thick (ETH's map draws its walls about 0.22 m wide) or,
 for the poles, a cylinder of map.xml's radius. tests/test_scenes.py checks that at most 0.5 % of each
 recording's samples fall inside them (a misregistered map puts people inside walls).
+
+map.png. map.xml is OpenTraj's drawing; the dataset authors' own obstacle map of ETH and HOTEL is
+map.png (image pixels, through H.txt into the obsmat frame). `load` holds the rebuilt obstacles to it
+both ways (`check_map_png`): every obstacle pixel lies within `PNG_AGREEMENT_M` of an obstacle (the
+shipped copies: 0.15 m for ETH, whose drawn walls are wider than 0.2 m, 0.23 m for HOTEL, whose map
+fills the shelter that is rebuilt as its outline), and every point of the obstacles' centre lines and
+every pole centre within it of an obstacle pixel (0.03 m and 0.01 m); a copy that differs is an error.
+The walls come from map.xml, not the pixels, as its straight segments make three walls where the
+pixels' cells would make some sixty boxes.
 """
 
 from __future__ import annotations
@@ -68,6 +77,8 @@ WALL_HEIGHT_M = 1.0
 EXTENT_MARGIN_M = 2.0
 OFFSETS = range(-10, 11)  # obsmat frame - benchmark frame, searched
 MAX_RMS_M = 0.02  # a fit worse than this is another copy of the data (the shipped ones: 0.1-7.5 mm)
+PNG_AGREEMENT_M = 0.3  # map.png against the rebuilt obstacles, both ways (the shipped ones: at most 0.23 m)
+PNG_OCCUPIED = 128  # map.png's obstacle pixels are white (255; ETH's has a few faint ones from resampling)
 
 
 @dataclass(frozen=True)
@@ -78,11 +89,12 @@ class SceneSource:
     originals: str  # the OpenTraj folder: obsmat.txt, H.txt, map.xml, static.txt
     static_outline: bool  # static.txt (pixels) is an obstacle outline
     map_xml: bool  # map.xml's lines and circles are obstacles
+    map_png: bool = False  # the dataset authors' map.png checks them (`check_map_png`)
 
 
 SCENES: dict[str, SceneSource] = {
-    "eth": SceneSource("eth/test/biwi_eth.txt", "originals/ETH/seq_eth", False, True),
-    "hotel": SceneSource("hotel/test/biwi_hotel.txt", "originals/ETH/seq_hotel", False, True),
+    "eth": SceneSource("eth/test/biwi_eth.txt", "originals/ETH/seq_eth", False, True, map_png=True),
+    "hotel": SceneSource("hotel/test/biwi_hotel.txt", "originals/ETH/seq_hotel", False, True, map_png=True),
     "zara1": SceneSource("zara1/test/crowds_zara01.txt", "originals/UCY/zara01", True, True),
     # zara02's static.txt outline runs through people who stand at the shop window (UCY annotates heads);
     # its map.xml front lies 0.7 m further in and bounds them
@@ -254,9 +266,53 @@ def load(name: str, data_dir: Path) -> SceneObstacles:
         Cylinder(type="cylinder", center=(round(x, 4), round(y, 4)), radius_m=r, height_m=WALL_HEIGHT_M)
         for x, y, r in circles
     )
+    if source.map_png:
+        check_map_png(map_png_points(folder, registration), tuple(obstacles), folder / "map.png")
     for array in (registration.matrix, registration.offset, extent):
         array.flags.writeable = False  # cached: shared by every caller
     return SceneObstacles(name, tuple(obstacles), registration, extent)
+
+
+def map_png_points(folder: Path, registration: Registration) -> np.ndarray:
+    """(N, 2) the centres of map.png's obstacle pixels, through H.txt and `registration`, in the
+    benchmark frame."""
+    import imageio.v3 as iio
+
+    rows, cols = np.nonzero(np.asarray(iio.imread(folder / "map.png")) >= PNG_OCCUPIED)
+    return registration.apply(pixels_to_world(_homography(folder / "H.txt"), np.stack([rows, cols], axis=1)))
+
+
+def map_png_gaps(pixels: np.ndarray, obstacles: tuple[Wall | Cylinder, ...]) -> tuple[float, float]:
+    """(farthest obstacle pixel from the obstacles, farthest obstacle centre-line point from a pixel), m."""
+    to_obstacles = np.full(len(pixels), np.inf)
+    centre_lines = []
+    for o in obstacles:
+        if isinstance(o, Cylinder):
+            c = np.array(o.center)
+            to_obstacles = np.minimum(to_obstacles, np.linalg.norm(pixels - c, axis=1) - o.radius_m)
+            centre_lines.append(c[None])
+            continue
+        points = np.array(o.points)
+        for a, b in zip(points[:-1], points[1:]):
+            ab = b - a
+            t = np.clip((pixels - a) @ ab / (ab @ ab), 0.0, 1.0)
+            gap = np.linalg.norm(pixels - (a + t[:, None] * ab), axis=1) - o.thickness_m / 2
+            to_obstacles = np.minimum(to_obstacles, gap)
+            centre_lines.append(a + np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(ab) / 0.05)))[:, None] * ab)
+    line = np.concatenate(centre_lines)
+    to_pixels = np.sqrt(((line[:, None, :] - pixels[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+    return float(np.maximum(to_obstacles, 0.0).max()), float(to_pixels.max())
+
+
+def check_map_png(pixels: np.ndarray, obstacles: tuple[Wall | Cylinder, ...], path: Path) -> None:
+    """ValueError where map.png and the rebuilt obstacles part by more than PNG_AGREEMENT_M."""
+    pixel_gap, line_gap = map_png_gaps(pixels, obstacles)
+    if max(pixel_gap, line_gap) > PNG_AGREEMENT_M:
+        raise ValueError(
+            f"{path}: its obstacles and map.xml's part by {max(pixel_gap, line_gap):.2f} m (an obstacle pixel "
+            f"{pixel_gap:.2f} m from the rebuilt obstacles, a rebuilt one {line_gap:.2f} m from the pixels), "
+            f"more than {PNG_AGREEMENT_M} m: not the copy SOURCE.md lists"
+        )
 
 
 def _moved(o: Wall | Cylinder, pose: Pose2D) -> Wall | Cylinder:
