@@ -306,6 +306,11 @@ def test_obstacle_contact_is_a_column_and_a_rate_of_the_scenes_split() -> None:
     (entry,) = summary.summarize([scenes_row(True), scenes_row(False), scenes_row(False), scenes_row(True)]).values()
     assert entry["obstacle_contact"]["rate"] == 0.5
     assert "touched an obstacle 50.0 [" in summary.lines(summary.summarize([scenes_row(True), scenes_row(False)]))[0]
+    from twin.bench import report
+
+    table = report.markdown(summary.summarize([scenes_row(True), scenes_row(False)]), compare=False)
+    assert "| Touched obstacle | episodes |" in table and table.startswith("# Bench")
+    assert table.splitlines()[-1].split(" | ")[-2].startswith("50.0 [")
     # rows written before the column: no rate, and the line says nothing of it
     old = summary.summarize([scenes_row(None)])
     assert next(iter(old.values()))["obstacle_contact"]["rate"] is None

@@ -150,9 +150,11 @@ def _paper_row(entry: dict[str, Any], compare: bool) -> dict[str, float] | None:
 
 def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | None = None) -> str:
     """Table 1 as Markdown: a row per planner (rates in % with 95 % Wilson intervals over episodes)."""
-    head = [label for _, _, label in RATE_COLUMNS] + ["maxFB", "ms/step", "No contact", "Knocked over", "episodes"]
+    scenes = any(e["split"] == "scenes" for e in table.values())
+    head = [label for _, _, label in RATE_COLUMNS] + ["maxFB", "ms/step", "No contact", "Knocked over"]
+    head += ["Touched obstacle"] * scenes + ["episodes"]
     lines = [
-        f"# UNIV benchmark{f' ({source})' if source else ''}",
+        f"# {'Bench' if scenes else 'UNIV benchmark'}{f' ({source})' if source else ''}",
         "",
         "Rates in % over the episodes that started, with 95 % Wilson intervals; collisions are centre distances at",
         "the dataset's 0.4 s instants (the paper's rule), success within 0.5 m of the goal with no such collision;",
@@ -160,7 +162,8 @@ def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | Non
         "plan times on this machine (the paper's on an RTX 2080Ti). No contact: success with no robot geom ever",
         "overlapping a person (counted with intangible people too); knocked over: people tipped the robot (tangible",
         "people only)."
-        + (" Rows marked *paper* are Table 1 of the paper, as reported (intangible people)." if compare else ""),
+        + (" Rows marked *paper* are Table 1 of the paper, as reported (intangible people)." if compare else "")
+        + (" Touched obstacle: a robot geom touched a wall (the scenes split's real obstacles)." if scenes else ""),
         "",
         "| planner | " + " | ".join(head) + " |",
         "|---|" + "---|" * len(head),
@@ -172,12 +175,15 @@ def markdown(table: dict[str, dict[str, Any]], compare: bool, source: Path | Non
         cells.append("–" if e["plan_ms_median"] is None else f"{e['plan_ms_median']:.1f}")
         cells.append(_pct(e["success_no_contact"]))
         cells.append(_pct(e["tipped_over"]) if e["tangible"] else "–")
+        if scenes:
+            touched = e.get("obstacle_contact")
+            cells.append(_pct(touched) if e["split"] == "scenes" and touched and touched["rate"] is not None else "–")
         cells.append(f"{e['ran']}" + (f" ({e['cannot_start']} could not start)" if e["cannot_start"] else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         ref = _paper_row(e, compare)
         if ref is not None:
             ref_cells = [f"{ref[col]:.1f}" for _, col, _ in RATE_COLUMNS]
-            ref_cells += [f"{ref['max_fb']:.0f}", f"{ref['runtime_ms']:.1f}", "–", "–", "412 x 10"]
+            ref_cells += [f"{ref['max_fb']:.0f}", f"{ref['runtime_ms']:.1f}", "–", "–"] + ["–"] * scenes + ["412 x 10"]
             lines.append("| *paper* | " + " | ".join(ref_cells) + " |")
     lines += _forecast_table(table)
     return "\n".join(lines) + "\n"
