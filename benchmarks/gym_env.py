@@ -34,7 +34,7 @@ import twin.gym  # noqa: E402, F401  (registers the ids)
 from twin import scenario  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-REPEATS = 7
+REPEATS = 15
 SIM_S = 10.0
 ACTION = np.array([0.5, 0.2], np.float32)  # 0.35 m/s, 0.2 rad/s
 

@@ -99,7 +99,13 @@ def test_the_reward_is_the_authors_worked_out_by_hand(tmp_path: Path) -> None:
     # gives the risk term -1.5 (1 - sigmoid(6.8 x 0.1)) + 0.2 = -0.3045; one 1.2 m away would give
     # +0.194, above the 0 it is capped at
     env = gymnasium.make("LoCoBotTwin/Scenario-v0", scenario=_standing(tmp_path / "a", (0.0, 0.5)))
-    env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
+    # the person in the robot frame (x forward, y left), seen from t = 0 on (their file starts there: the
+    # seven history samples before are unknown, zero and masked), nobody else
+    np.testing.assert_allclose(obs["people"][0, -1], [0.0, 0.5], atol=2e-3)
+    assert obs["people_mask"][0].tolist() == [0] * 7 + [1] and not obs["people"][0, :7].any()
+    assert not obs["people_mask"][1:].any() and not obs["people"][1:].any()
+    np.testing.assert_allclose(obs["robot"], [0.0, 0.0, 5.0, 0.0], atol=2e-3)
     _, reward, terminated, truncated, _ = env.step(np.zeros(2, np.float32))
     sigmoid = 1 / (1 + math.exp(-6.8 * 0.1))
     assert reward == pytest.approx(-1.5 * (1 - sigmoid) + 0.2, abs=2e-4) and not (terminated or truncated)

@@ -250,11 +250,11 @@ class TwinEnv(gymnasium.Env):
         people, people_mask = np.zeros((n, t, 2), np.float32), np.zeros((n, t), np.int8)
         now = obs.people_valid[:, -1]
         d = np.where(now, np.linalg.norm(obs.people_xy_world[:, -1] - obs.pose_world[:2], axis=1), np.inf)
-        chosen = [i for i in np.argsort(d, kind="stable")[:n] if d[i] <= self.people_radius_m]
-        for k, i in enumerate(chosen):
-            valid = obs.people_valid[i]
-            people[k] = obs.to_robot_frame(obs.people_xy_world[i]) * valid[:, None]
-            people_mask[k] = valid
+        nearest = np.argsort(d, kind="stable")[:n]
+        chosen = nearest[d[nearest] <= self.people_radius_m]
+        valid = obs.people_valid[chosen]
+        people[: len(chosen)] = obs.to_robot_frame(obs.people_xy_world[chosen]) * valid[:, :, None]
+        people_mask[: len(chosen)] = valid
         out["people"], out["people_mask"] = people, people_mask
         if "scan" in space.spaces:
             r = obs.scan_ranges_m
