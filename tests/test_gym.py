@@ -90,7 +90,9 @@ def test_the_episode_metrics_are_twin_runs_for_the_same_commands(tmp_path: Path)
     ran = Episode.build(sc.model_copy(update={"seed": seed}), p, None).run()
     # commands at t = 0, 0.1, ..., 5.9 s; the state at 6 s ends it (twin run's planner is asked once more)
     assert info["end"] == ran.metrics["termination"] == "timeout" and n == 60 and info["t_s"] == pytest.approx(6.0)
-    assert {k: info[k] for k in ran.metrics} == ran.metrics
+    # info leaves out the undefined metrics (None) and gives the error as a line
+    defined = {k: v for k, v in ran.metrics.items() if v is not None}
+    assert {k: info[k] for k in defined} == defined and ran.metrics["error"] is None and "error" not in info
     env.close()
 
 
@@ -145,6 +147,8 @@ def test_actions_go_through_the_robots_limits(tmp_path: Path) -> None:
     # full reverse and full turn: v is clipped to v_min = 0, w ramps at 3.2 rad/s^2 x 0.1 s per control step
     env = gymnasium.make("LoCoBotTwin/Scenario-v0", scenario=_standing(tmp_path, (0.0, 9.0)), steps_per_action=1)
     env.reset(seed=0)
+    with pytest.raises(ValueError, match="the action must be finite"):
+        env.step(np.array([np.nan, 0.0], np.float32))
     for k in range(1, 5):
         obs = env.step(np.array([-1.0, 1.0], np.float32))[0]
         applied = env.unwrapped._run.episode.robot._last
@@ -202,8 +206,13 @@ def test_the_bench_environment_replays_a_takeover_of_the_protocol() -> None:
     scenes = gymnasium.make("LoCoBotTwin/UnivBench-v0", split="scenes", data_dir=d)
     w = windows.split_windows(d, "scenes")[44]
     assert (w.file, w.candidates) == ("zara1/test/crowds_zara01.txt", (90,))
-    with pytest.raises(RuntimeError, match="cannot start: .*robot_inside_obstacle"):
+    scenes.reset(seed=0)
+    with pytest.raises(twin.gym.CannotStart, match="cannot start: .*robot_inside_obstacle"):
         scenes.reset(options={"window": 44})
+    with pytest.raises(RuntimeError, match="call reset"):  # the episode before a refused reset is over
+        scenes.step(np.zeros(2, np.float32))
+    with pytest.raises(ValueError, match="give window too"):
+        scenes.reset(options={"rep": 2})
     for seed in range(20):  # drawn by the environment, such a start is drawn again
         scenes.reset(seed=seed)
     with pytest.raises(ValueError, match="split 'nope'"):

@@ -32,8 +32,12 @@ authors' RL step) with the action held, fewer where the task ends within it. The
   `end_on_collision`, the default, as the authors trained), tipped over; `truncated` at the
   scenario's timeout (Gymnasium's time limit; the authors' code marks it done, so an algorithm that
   wants their reading treats it as terminal) or a physics error (no state of the task). `info` holds
-  `t_s`, and at the end the episode's metrics (`twin run`'s metrics.json fields) and `end` (goal,
-  collision, tipped_over, timeout, physics_error).
+  `t_s`, and at the end the episode's metrics (`twin run`'s metrics.json fields; undefined ones left
+  out and `error` as a line, so vector environments can stack them) and `end` (goal, collision,
+  tipped_over, timeout, physics_error). `end` says how the task ended: the metrics' own `termination`
+  does not know the environment's collisions (None after one; "goal" where the step that collided also
+  reached the goal, which `end` calls a collision), and they count a collision at t = 0, which the task
+  does not.
 - **reset()**: a start the physics refuses (the robot inside an obstacle, or a tangible person inside
   the robot) is drawn again where the environment drew it, and an error where the caller chose it.
 - **render()**: `render_mode="rgb_array"`: the frame of the current step through the twin's renderer.
@@ -68,6 +72,16 @@ END_REWARDS = {
 COLLISION_M = PAPER_COLLISION_M[0]  # 0.21 m between centres, the paper's (and the bench's) collision
 MAX_DRAWS = 100
 _DEFAULT_HISTORY = scenario_mod.People.model_fields["history_steps"].default
+
+
+def _flat(metrics: dict[str, Any]) -> dict[str, Any]:
+    """The metrics as `info` carries them: the undefined ones (None) left out and the error as one line,
+    so that vector environments can stack the infos of their sub-environments."""
+    out = {k: v for k, v in metrics.items() if v is not None and k != "error"}
+    error = metrics.get("error")
+    if error is not None:
+        out["error"] = f"{error['kind']}: {error['message']}"
+    return out
 
 
 class CannotStart(ValueError):
@@ -116,7 +130,9 @@ class TwinEnv(gymnasium.Env):
         self._over = True  # the task has ended (the episode may still run on after a collision)
         self._video: Any = None
         self._snapshots: Any = None
-        t, lidar_settings, self._limits = self._settings()
+        t, lidar_settings, self._limits, control_period_s = self._settings()
+        # a video of the environment's steps plays in real time
+        self.metadata = {**self.metadata, "render_fps": 1.0 / (steps_per_action * control_period_s)}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         space = {
             "robot": spaces.Box(-np.inf, np.inf, shape=(4,), dtype=np.float32),
@@ -131,8 +147,9 @@ class TwinEnv(gymnasium.Env):
 
     # ---- what subclasses provide ----
 
-    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits]:
-        """What every episode shares: the people's history length, the lidar, the robot's limits."""
+    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits, float]:
+        """What every episode shares: the people's history length, the lidar, the robot's limits, the
+        control period."""
         raise NotImplementedError
 
     def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
@@ -143,6 +160,7 @@ class TwinEnv(gymnasium.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict, dict]:
         super().reset(seed=seed)
+        self._run, self._over = None, True  # the old episode is over, whatever this draw gives
         options = dict(options or {})
         for _ in range(MAX_DRAWS):
             try:
@@ -162,7 +180,7 @@ class TwinEnv(gymnasium.Env):
             # a start the physics refuses (the robot inside an obstacle or a tangible person) or a goal out
             # of reach: drawn again where the draw was the environment's, else said
             if not self._redraws(options):
-                raise RuntimeError(f"this episode cannot start: {problem}")
+                raise CannotStart(f"this episode cannot start: {problem}")
         else:
             raise RuntimeError(f"{MAX_DRAWS} draws in a row could not start; the last: {problem}")
         self._run, self._last_obs, self._over = run, run.observation, False
@@ -174,19 +192,22 @@ class TwinEnv(gymnasium.Env):
         run = self._run
         if run is None or self._over:
             raise RuntimeError("call reset() first: the episode has ended")
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        a = np.asarray(action, dtype=np.float64).reshape(2)
+        if not np.isfinite(a).all():
+            raise ValueError(f"the action must be finite, got {a.tolist()}")
+        a = np.clip(a, -1.0, 1.0)
         cmd = papi.Command(float(a[0]) * self._limits.v_max_mps, float(a[1]) * self._limits.w_max_radps)
         for _ in range(self.steps_per_action):
             run.act(cmd)
+            if run.observation is not None:
+                self._last_obs = run.observation  # after a physics error, the last state that was sound
             if self._end() is not None:
                 break
         end = self._end()
-        if run.observation is not None:
-            self._last_obs = run.observation  # after a physics error, the last state that was sound
         reward = self._reward(self._last_obs, end)
         info: dict[str, Any] = {"t_s": self._last_obs.t_s}
         if end is not None:
-            info.update(run.episode.metrics.summary(), end=end)
+            info.update(_flat(run.episode.metrics.summary()), end=end)
             self._over = True
         terminated = end in ("goal", "collision", "tipped_over")
         truncated = end in ("timeout", "physics_error")
@@ -289,10 +310,10 @@ class ScenarioEnv(TwinEnv):
         self._scenario = scenes.resolve(sc, self._path, self._data_dir)
         super().__init__(**kwargs)
 
-    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits]:
+    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits, float]:
         sc = self._scenario
         history = sc.people.history_steps if sc.people is not None else _DEFAULT_HISTORY
-        return history, sc.lidar, sc.robot.limits
+        return history, sc.lidar, sc.robot.limits, sc.physics.control_period_s
 
     def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
         if options:
@@ -326,8 +347,10 @@ class UnivBenchEnv(TwinEnv):
         self._windows = windows.split_windows(self._data_dir, split)
         super().__init__(**kwargs)
 
-    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits]:
-        return _DEFAULT_HISTORY, scenario_mod.Lidar(), scenario_mod.Limits()  # the bench's scenarios keep them
+    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits, float]:
+        # the bench's scenarios keep the defaults
+        physics = scenario_mod.Physics()
+        return _DEFAULT_HISTORY, scenario_mod.Lidar(), scenario_mod.Limits(), physics.control_period_s
 
     def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
         from twin.bench import episodes, picks, runner, windows
@@ -335,6 +358,8 @@ class UnivBenchEnv(TwinEnv):
         unknown = set(options) - {"window", "rep", "bench_seed"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}: window, rep, bench_seed")
+        if options and "window" not in options:
+            raise ValueError(f"reset options {sorted(options)} choose a pick of a window: give window too")
         if "window" in options:
             i = int(options["window"])
             if not 0 <= i < len(self._windows):
