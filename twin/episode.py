@@ -292,11 +292,15 @@ class Run:
         if self.step % ep.scenario.lidar_every == 0:
             self._scan = ep.lidar.scan()
         obs = self.observation = ep.observations.observe(self.t_s, self._scan)
-        now = self._now
-        people_xy, visible = (now.xy, now.visible) if now is not None else (_NO_PEOPLE[0], _NO_PEOPLE[2])
+        people_xy, _, visible = self._people()
         self.ending = ep.metrics.update(
             self.t_s, obs.pose_world[:2], ep.robot.tilt_rad(), people_xy, visible, ep.world.data
         )
+
+    def _people(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The replayed people now: positions (P, 2), headings (P,), who is on stage (P,)."""
+        now = self._now
+        return (now.xy, now.heading_rad, now.visible) if now is not None else _NO_PEOPLE
 
     def act(self, cmd: papi.Command, info: papi.PlanInfo | None = None) -> None:
         """Apply `cmd` at this control step and go on to the next (see the class)."""
@@ -308,8 +312,8 @@ class Run:
         """The current control step as observers see it, with this command and plan."""
         if self.observation is None:
             raise RuntimeError("the episode has ended")
-        now, ep = self._now, self.episode
-        people_xy, heading, visible = (now.xy, now.heading_rad, now.visible) if now is not None else _NO_PEOPLE
+        ep = self.episode
+        people_xy, heading, visible = self._people()
         return StepView(
             self.step, self.t_s, self.observation, command, info, ep.world, ep.people_ids, people_xy, heading, visible
         )

@@ -39,6 +39,11 @@ class ScenarioError(ValueError):
         super().__init__("\n".join(problems))
 
 
+class GoalOutOfReach(ScenarioError):
+    """The goal lies where the robot cannot come within its tolerance among obstacles that files add
+    (`twin.scenes.resolve`)."""
+
+
 class _Model(BaseModel):
     # strict: no silent coercion ("3" is not a number, "no" is not a boolean); frozen: validated
     # once, never changed; extra="forbid": a misspelt key is an error, not a silently ignored one.

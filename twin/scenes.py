@@ -59,6 +59,7 @@ from twin.scenario import (
     Cylinder,
     DataDirError,
     FieldError,
+    GoalOutOfReach,
     MapFile,
     MeshFile,
     Pose2D,
@@ -375,7 +376,7 @@ def resolve(scenario: Scenario, scenario_path: Path, data_dir: Path | None) -> S
         sources.extend([("scene",)] * len(added))
         problems += [f"{where}: {p}" for p in goal_problems(scenario, added, f"scene {scenario.scene}")]
     if problems:
-        raise ScenarioError(problems)
+        raise GoalOutOfReach(problems)
     resolved = scenario.model_copy(update={"obstacles": tuple(obstacles), "scene": None, "visuals": tuple(visuals)})
     try:
         staticmap.check_size(resolved, sources)

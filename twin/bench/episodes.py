@@ -213,14 +213,15 @@ def build(
         timeout_s=timeout_s,
         scenes=scenes,
     )
-    if sc.scene is not None:
-        obstacles = scenes_mod.load(sc.scene, data_dir).obstacles  # the bench's scenes have no people.offset
-        problems = scenario_mod.goal_problems(sc, obstacles, f"scene {sc.scene}")
-        if problems:
-            raise GoalInObstacle(f"{window.file} frame {window.start_frame} ped {ped_id}: goal {'; '.join(problems)}")
     past = RobotPast(take.observed_xy[:-1], STEP_S)  # the person's observed steps before the takeover
     where = data_dir / recording_files(window.file)[0]  # what errors name as the scenario's place
-    return BenchEpisode(window, take, sc, Episode.build(sc, where, data_dir, tracks, world_factory, past))
+    try:
+        episode = Episode.build(sc, where, data_dir, tracks, world_factory, past)
+    except scenario_mod.GoalOutOfReach as e:  # checked as any scenario's goal is, among the scene's obstacles
+        raise GoalInObstacle(
+            f"{window.file} frame {window.start_frame} ped {ped_id}: {'; '.join(e.problems)}"
+        ) from None
+    return BenchEpisode(window, take, sc, episode)
 
 
 def from_row(row: dict[str, Any], data_dir: Path, windows_by_key: dict[tuple[str, int], Window]) -> BenchEpisode:
