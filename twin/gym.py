@@ -54,6 +54,7 @@ from gymnasium import spaces
 
 import planner.api as papi
 from twin import episode as episode_mod
+from twin import people as people_mod
 from twin import scenario as scenario_mod
 from twin.metrics import PAPER_COLLISION_M
 
@@ -308,6 +309,15 @@ class ScenarioEnv(TwinEnv):
         sc, self._path = scenario_mod.load(scenario)
         self._data_dir = scenario_mod.data_dir_of(Path(data_dir) if data_dir is not None else None)
         self._scenario = scenes.resolve(sc, self._path, self._data_dir)
+        p = self._scenario.people
+        # read once: every reset replays the same file
+        self._tracks = (
+            None
+            if p is None
+            else people_mod.read_recording(
+                list(scenario_mod.people_paths(self._scenario, self._path, self._data_dir)), p.format
+            )
+        )
         super().__init__(**kwargs)
 
     def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits, float]:
@@ -319,7 +329,7 @@ class ScenarioEnv(TwinEnv):
         if options:
             raise ValueError(f"unknown reset options {sorted(options)}: this environment takes none")
         sc = self._scenario.model_copy(update={"seed": seed})
-        return episode_mod.Episode.build(sc, self._path, self._data_dir, world_factory=self._worlds)
+        return episode_mod.Episode.build(sc, self._path, self._data_dir, self._tracks, world_factory=self._worlds)
 
 
 class UnivBenchEnv(TwinEnv):
