@@ -18,6 +18,7 @@ listing every name (`load_all`) imports them all.
 | gcbc-niar | gcbc | niar | (no search) |
 | mppi-tuned | mppi | constant velocity | (the twin's: 20 people planned with, not the paper's 5) |
 | mppi-niar-tuned | mppi | niar reading the tracked velocity (weights/niar_v.pt) | imitation off; 10 people |
+| td3, td3-bc, cql | policy | (none: the shipped RL policy weights/<name>.pt) | (no search) |
 
 A scenario's own parameters override the preset's; mappings (`critics`, `predictor_params`, ...)
 are merged key by key (`settings.merge`), so `critics: {social: {weight: 2}}` keeps the preset's
@@ -45,6 +46,7 @@ MODULES = {
     "dwa-pred": "planner.dwa_pred",
     "gcbc": "planner.gcbc",
     "mppi": "planner.mppi",
+    "policy": "planner.policy",
 }
 
 

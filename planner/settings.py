@@ -722,6 +722,25 @@ class ConstantParams:
     w_radps: float = 0.0
 
 
+@dataclass(frozen=True)
+class PolicyParams:
+    """A trained RL policy (`planner.policy`): `weights`, a `planner.models.policy` file (the presets name
+    the shipped ones). What the policy reads and how long it holds an action are the file's; whether they
+    fit the scenario (its control period and history spacing) is checked when the planner is built,
+    as a learned predictor's weights are, so `twin check` (torch-free) does not see it."""
+
+    weights: str = ""
+
+    def validate(self, where: str) -> None:
+        """Raise ParameterError naming the first bad field (types are checked by `from_kwargs`)."""
+        require(bool(self.weights), where, "weights: name a policy file (`twin train td3|td3-bc|cql`)", field="weights")
+        if not Path(self.weights).is_file():
+            raise WeightsNotFound(
+                f"{where}: weights: no file at {self.weights!r}; train one (`twin train td3|td3-bc|cql`)",
+                key_of(where, "weights"),
+            )
+
+
 # the built-in planners' parameter classes by registered name
 PLANNER_PARAMS: dict[str, type] = {
     "constant": ConstantParams,
@@ -730,6 +749,7 @@ PLANNER_PARAMS: dict[str, type] = {
     "mppi": MPPIParams,
     "cem": CEMParams,
     "gcbc": GCBCParams,
+    "policy": PolicyParams,
 }
 
 # ---- presets: the paper's learned planners ----
@@ -749,7 +769,13 @@ _NAR_CRITICS = {"imitation": _ON, "social": _SOCIAL, "goal": _GOAL}
 # preset naming it works from any directory
 VELOCITY_NIAR_WEIGHTS = str(Path(__file__).resolve().parent / "weights" / "niar_v.pt")
 
+# the shipped RL baselines (planner/weights/README.md), by absolute path as VELOCITY_NIAR_WEIGHTS
+POLICY_ALGORITHMS = ("td3", "td3-bc", "cql")
+POLICY_WEIGHTS = {n: str(Path(__file__).resolve().parent / "weights" / f"{n}.pt") for n in POLICY_ALGORITHMS}
+
 PRESETS: dict[str, tuple[str, dict[str, Any]]] = {
+    # the paper's RL baselines, trained in the twin (twin.rl)
+    **{name: ("policy", {"weights": path}) for name, path in POLICY_WEIGHTS.items()},
     "mppi-nar": ("mppi", {"predictor": "nar", "critics": _NAR_CRITICS}),
     "mppi-niar": ("mppi", {"predictor": "niar", "critics": {"imitation": _ON}}),
     # the paper's ablations (Table 1 b): no social-influence reward; stochastic forecasts

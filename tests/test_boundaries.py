@@ -145,11 +145,15 @@ def test_planner_imports_no_simulator_code():
 # ---- the other half: what twin/ may use of planner/ ----
 
 TWIN = ROOT / "twin"
-# the api and the registry; and two stdlib/numpy leaves that both sides need one copy of: the
-# ETH/UCY reader (the replay and the training windows read the files alike) and atomic writes
-TWIN_MAY_IMPORT = frozenset({"planner", "planner.api", "planner.registry", "planner.tracks", "planner.atomic"})
-# the composition root of `twin train` and `twin eval-predictor` (ARCHITECTURE.md, Boundaries)
-TRAINING_ROOT = "twin.cli"
+# the api and the registry; and three stdlib/numpy leaves that both sides need one copy of: the
+# ETH/UCY reader (the replay and the training windows read the files alike), atomic writes, and the
+# learning agent's state (twin.gym observes what the RL planners read)
+TWIN_MAY_IMPORT = frozenset(
+    {"planner", "planner.api", "planner.registry", "planner.tracks", "planner.atomic", "planner.rlstate"}
+)
+# the composition roots of `twin train` and `twin eval-predictor` (ARCHITECTURE.md, Boundaries): the
+# command line, and the RL trainers (twin.rl: they need the environment and the policy networks)
+TRAINING_ROOTS = ("twin.cli", "twin.rl")
 
 
 def planner_imports(source: str, module: str) -> list[tuple[int, str]]:
@@ -162,7 +166,8 @@ def planner_imports(source: str, module: str) -> list[tuple[int, str]]:
 
 
 def twin_violations(source: str, module: str) -> list[str]:
-    allowed = TWIN_MAY_IMPORT | ({"planner.models"} if module == TRAINING_ROOT else set())
+    root = any(module == r or module.startswith(r + ".") for r in TRAINING_ROOTS)
+    allowed = TWIN_MAY_IMPORT | ({"planner.models"} if root else set())
     bad, lines = [], set()
     for line, name in planner_imports(source, module):
         # `from planner.api import Command` reports planner.api and planner.api.Command: one line, one report
@@ -171,7 +176,7 @@ def twin_violations(source: str, module: str) -> list[str]:
             lines.add(line)
             bad.append(
                 f"{module}:{line}: imports {name} "
-                "(twin/ may use only planner.api, planner.registry, planner.tracks and planner.atomic)"
+                "(twin/ may use only planner.api, planner.registry, planner.tracks, planner.atomic and planner.rlstate)"
             )
     return bad
 
@@ -182,6 +187,8 @@ def test_twin_checker_can_fail():
     assert len(found) == 1 and "twin.episode:3: imports planner.mppi" in found[0]
     training = "from planner.models import train\nfrom planner.learned import NARPredictor\n"
     assert twin_violations(training, "twin.episode") != [] and len(twin_violations(training, "twin.cli")) == 1
+    assert len(twin_violations(training, "twin.rl.train")) == 1  # the RL trainers may use planner.models
+    assert twin_violations("from planner import rlstate\n", "twin.gym") == []
 
 
 def test_twin_uses_only_the_planner_api_and_registry():

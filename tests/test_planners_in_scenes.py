@@ -13,6 +13,7 @@ from __future__ import annotations
 import pytest
 
 from planner import registry
+from planner.settings import POLICY_WEIGHTS
 from tests.helpers import require_learned_weights, uses_learned_models, write_people, write_scenario
 from twin import logread, recording, scenario
 from twin.episode import Episode
@@ -39,6 +40,8 @@ def _params(name: str) -> dict:
         params["samples"] = FEW["samples"]
     if uses_learned_models(name):
         params["predictor_params"] = FEW["predictor_params"]
+    if name == "policy":  # its presets name the shipped weights; the bare planner is given one of them
+        params["weights"] = POLICY_WEIGHTS["td3"]
     return params
 
 

@@ -8,7 +8,9 @@ driven by an agent's actions instead of a planner. Importing this module registe
 One environment step is `steps_per_action` control steps (default 4: 0.4 s, the dataset's step and the
 authors' RL step) with the action held, fewer where the task ends within it. The episode is
 `twin.episode.Run`, the loop `twin run` uses, so for the same scenario and commands its metrics are
-`twin run`'s (tests/test_gym.py); the returned observation is the state the step ended in.
+`twin run`'s (tests/test_gym.py); the returned observation is the state the step ended in. With
+`goal_tolerance_m` the task ends within it while the episode's own metrics have not ended (their
+`termination` None).
 
 - **Action**: (2,) in [-1, 1]: v = a0 x v_max, w = a1 x w_max, then the robot's own limits (v_min = 0)
   and its acceleration limits (the dynamic window), as the protocol's step 5 demands.
@@ -17,15 +19,17 @@ authors' RL step) with the action held, fewer where the task ends within it. The
   robot frame (T = people.history_steps, 8, 0.4 s apart, index -1 now); `people` (N, T, 2) and
   `people_mask` (N, T): the `people` (default 5) nearest tracked people within `people_radius_m`
   (default 5 m) now, nearest first, their observed histories in the robot frame, zero where unknown
-  (the paper's RL state); `scan` (R,) with `lidar=True`: the ranges, range_max_m where nothing
-  returned and 0 where a return was nearer than range_min_m.
+  (the paper's RL state; `planner.rlstate.state`, which the RL planners read too); `scan` (R,) with
+  `lidar=True`: the ranges, range_max_m where nothing returned and 0 where a return was nearer than
+  range_min_m.
 - **Reward** (the authors', human_maze_gym/social_nav_env.py in GitHub Mirorrn/Navigating-the-Human-Maze,
   per environment step): progress 0.5 (1 - |p - g| / |s - g|) (s the start, g the goal), plus a risk
   term, the least of 0 and, over the people within 6 m, -1.5 (1 - sigmoid(6.8 (d - 0.4))) + 0.2, d the
   centre distance (negative within 0.68 m; the authors' takes the least over five slots, 0 for one
   farther than 6 m or empty, which is this whenever one of the five is). Where the task ends, instead:
-  +20 at the goal (within the scenario's goal.tolerance_m: 0.3 m in the bench's takeovers, the twin's;
-  the authors' is 0.5 m), -25 at a collision (`end_on_collision`) or tipped over, -77 at the timeout,
+  +20 at the goal (within `goal_tolerance_m`, default the scenario's goal.tolerance_m: 0.3 m in the
+  bench's takeovers, the twin's; the authors' is 0.5 m, strict, which the bench's paper success counts
+  and the RL trainers pass), -25 at a collision (`end_on_collision`) or tipped over, -77 at the timeout,
   0 at a physics error.
 - **Ends**: `terminated` at the goal, a collision (a centre distance below 0.21 m, the paper's threshold,
   after the start: none is counted at the takeover instant, as in the authors' code; with
@@ -53,6 +57,7 @@ import numpy as np
 from gymnasium import spaces
 
 import planner.api as papi
+from planner import rlstate
 from twin import episode as episode_mod
 from twin import people as people_mod
 from twin import scenario as scenario_mod
@@ -72,6 +77,7 @@ END_REWARDS = {
 }
 COLLISION_M = PAPER_COLLISION_M[0]  # 0.21 m between centres, the paper's (and the bench's) collision
 MAX_DRAWS = 100
+STEPS_PER_ACTION = 4  # control steps an action is held: 0.4 s at the default 0.1 s, the authors' RL step
 _DEFAULT_HISTORY = scenario_mod.People.model_fields["history_steps"].default
 
 
@@ -89,7 +95,7 @@ class CannotStart(ValueError):
     """The drawn episode cannot be simulated from its start (the message says why)."""
 
 
-def _collided(obs: papi.Observation) -> bool:
+def collided(obs: papi.Observation) -> bool:
     """A person's centre within COLLISION_M of the robot's, after the start (the authors count none at
     the takeover instant: a start beside someone is no collision)."""
     if obs.t_s <= 0:
@@ -97,6 +103,20 @@ def _collided(obs: papi.Observation) -> bool:
     now = obs.people_valid[:, -1]
     d = np.linalg.norm(obs.people_xy_world[now, -1] - obs.pose_world[:2], axis=1)
     return bool(d.size and d.min() < COLLISION_M)
+
+
+def reward(obs: papi.Observation, start_xy: np.ndarray, goal_xy: np.ndarray, end: str | None) -> float:
+    """The authors' reward of a step that ended in `obs` (the module's docstring): `END_REWARDS[end]` where
+    the task ended there, else progress plus the risk term. Also the offline trainers' (`twin.rl.offline`)."""
+    if end in END_REWARDS:
+        return END_REWARDS[end]
+    start = float(np.linalg.norm(start_xy - goal_xy))
+    progress = PROGRESS_WEIGHT * (1.0 - float(np.linalg.norm(obs.pose_world[:2] - goal_xy)) / start)
+    now = obs.people_valid[:, -1]
+    d = np.linalg.norm(obs.people_xy_world[now, -1] - obs.pose_world[:2], axis=1)
+    d = d[d <= RISK_RANGE_M]
+    risk = RISK_WEIGHT * (1.0 - 1.0 / (1.0 + np.exp(-RISK_SLOPE_PER_M * (d - RISK_CENTRE_M)))) + RISK_OFFSET
+    return progress + min(0.0, float(risk.min(initial=0.0)))
 
 
 class TwinEnv(gymnasium.Env):
@@ -107,11 +127,12 @@ class TwinEnv(gymnasium.Env):
     def __init__(
         self,
         *,
-        steps_per_action: int = 4,
+        steps_per_action: int = STEPS_PER_ACTION,
         people: int = 5,
         people_radius_m: float = 5.0,
         lidar: bool = False,
         end_on_collision: bool = True,
+        goal_tolerance_m: float | None = None,
         render_mode: str | None = None,
         camera: str = "overview",
         width: int = 480,
@@ -122,7 +143,10 @@ class TwinEnv(gymnasium.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: this environment renders rgb_array frames only")
         self.steps_per_action, self.people, self.people_radius_m = steps_per_action, people, people_radius_m
+        if goal_tolerance_m is not None and not goal_tolerance_m > 0:
+            raise ValueError(f"goal_tolerance_m must be > 0, got {goal_tolerance_m}")
         self.end_on_collision, self.render_mode = end_on_collision, render_mode
+        self.goal_tolerance_m = goal_tolerance_m
         self._video_options = (camera, width, height)
         from twin.bench.worlds import WorldCache
 
@@ -131,7 +155,8 @@ class TwinEnv(gymnasium.Env):
         self._over = True  # the task has ended (the episode may still run on after a collision)
         self._video: Any = None
         self._snapshots: Any = None
-        t, lidar_settings, self._limits, control_period_s = self._settings()
+        t, self.history_dt_s, lidar_settings, self._limits, control_period_s = self._settings()
+        self.action_period_s = round(steps_per_action * control_period_s, 9)
         # a video of the environment's steps plays in real time
         self.metadata = {**self.metadata, "render_fps": 1.0 / (steps_per_action * control_period_s)}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -148,9 +173,9 @@ class TwinEnv(gymnasium.Env):
 
     # ---- what subclasses provide ----
 
-    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits, float]:
-        """What every episode shares: the people's history length, the lidar, the robot's limits, the
-        control period."""
+    def _settings(self) -> tuple[int, float, scenario_mod.Lidar, scenario_mod.Limits, float]:
+        """What every episode shares: the people's history length and spacing, the lidar, the robot's
+        limits, the control period."""
         raise NotImplementedError
 
     def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
@@ -184,6 +209,11 @@ class TwinEnv(gymnasium.Env):
                 raise CannotStart(f"this episode cannot start: {problem}")
         else:
             raise RuntimeError(f"{MAX_DRAWS} draws in a row could not start; the last: {problem}")
+        if self.goal_tolerance_m is not None and self.goal_tolerance_m < episode.scenario.goal.tolerance_m:
+            raise ValueError(  # before the episode is the environment's: a refused reset leaves none running
+                f"goal_tolerance_m {self.goal_tolerance_m} m is below the scenario's goal.tolerance_m "
+                f"({episode.scenario.goal.tolerance_m} m), where its episode ends first"
+            )
         self._run, self._last_obs, self._over = run, run.observation, False
         self._start_xy = np.array([episode.scenario.robot.start.x, episode.scenario.robot.start.y])
         self._goal_xy = np.array([episode.scenario.goal.x, episode.scenario.goal.y])
@@ -241,47 +271,22 @@ class TwinEnv(gymnasium.Env):
         run = self._run
         if run.observation is None:  # a physics error (the run stops after an ending step's command)
             return run.done or "physics_error"
-        if self.end_on_collision and _collided(run.observation):
+        if self.end_on_collision and collided(run.observation):
             return "collision"
+        if self.goal_tolerance_m is not None:
+            if np.linalg.norm(run.observation.pose_world[:2] - self._goal_xy) < self.goal_tolerance_m:
+                return "goal"
         return run.ending
 
     def _reward(self, obs: papi.Observation, end: str | None) -> float:
-        if end in END_REWARDS:
-            return END_REWARDS[end]
-        start = float(np.linalg.norm(self._start_xy - self._goal_xy))
-        progress = PROGRESS_WEIGHT * (1.0 - float(np.linalg.norm(obs.pose_world[:2] - self._goal_xy)) / start)
-        now = obs.people_valid[:, -1]
-        d = np.linalg.norm(obs.people_xy_world[now, -1] - obs.pose_world[:2], axis=1)
-        d = d[d <= RISK_RANGE_M]
-        risk = RISK_WEIGHT * (1.0 - 1.0 / (1.0 + np.exp(-RISK_SLOPE_PER_M * (d - RISK_CENTRE_M)))) + RISK_OFFSET
-        return progress + min(0.0, float(risk.min(initial=0.0)))
+        return reward(obs, self._start_xy, self._goal_xy, end)
 
     def _observe(self, obs: papi.Observation) -> dict[str, np.ndarray]:
-        space = self.observation_space
-        n, t = space["people"].shape[:2]
-        goal = obs.to_robot_frame(self._goal_xy)
-        out: dict[str, np.ndarray] = {
-            "robot": np.array([obs.velocity[0], obs.velocity[1], goal[0], goal[1]], dtype=np.float32)
-        }
-        if obs.robot_xy_history_world is not None:
-            mask = obs.robot_history_valid.astype(np.int8)
-            out["robot_history"] = (obs.to_robot_frame(obs.robot_xy_history_world) * mask[:, None]).astype(np.float32)
-            out["robot_history_mask"] = mask
-        else:
-            out["robot_history"], out["robot_history_mask"] = np.zeros((t, 2), np.float32), np.zeros(t, np.int8)
-        people, people_mask = np.zeros((n, t, 2), np.float32), np.zeros((n, t), np.int8)
-        now = obs.people_valid[:, -1]
-        d = np.where(now, np.linalg.norm(obs.people_xy_world[:, -1] - obs.pose_world[:2], axis=1), np.inf)
-        nearest = np.argsort(d, kind="stable")[:n]
-        chosen = nearest[d[nearest] <= self.people_radius_m]
-        valid = obs.people_valid[chosen]
-        people[: len(chosen)] = obs.to_robot_frame(obs.people_xy_world[chosen]) * valid[:, :, None]
-        people_mask[: len(chosen)] = valid
-        out["people"], out["people_mask"] = people, people_mask
-        if "scan" in space.spaces:
+        out = rlstate.state(obs, self.people, self.people_radius_m)
+        if "scan" in self.observation_space.spaces:
             r = obs.scan_ranges_m
-            out["scan"] = np.where(np.isfinite(r) & (r > 0), np.minimum(r, obs.scan_range_max_m), obs.scan_range_max_m)
-            out["scan"] = np.where(np.isneginf(r), 0.0, out["scan"]).astype(np.float32)
+            scan = np.where(np.isfinite(r) & (r > 0), np.minimum(r, obs.scan_range_max_m), obs.scan_range_max_m)
+            out["scan"] = np.where(np.isneginf(r), 0.0, scan).astype(np.float32)
         return out
 
     def _start_video(self, episode: episode_mod.Episode) -> None:
@@ -320,10 +325,10 @@ class ScenarioEnv(TwinEnv):
         )
         super().__init__(**kwargs)
 
-    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits, float]:
+    def _settings(self) -> tuple[int, float, scenario_mod.Lidar, scenario_mod.Limits, float]:
         sc = self._scenario
         history = sc.people.history_steps if sc.people is not None else _DEFAULT_HISTORY
-        return history, sc.lidar, sc.robot.limits, sc.physics.control_period_s
+        return history, sc.history_dt_s, sc.lidar, sc.robot.limits, sc.physics.control_period_s
 
     def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
         if options:
@@ -357,10 +362,11 @@ class UnivBenchEnv(TwinEnv):
         self._windows = windows.split_windows(self._data_dir, split)
         super().__init__(**kwargs)
 
-    def _settings(self) -> tuple[int, scenario_mod.Lidar, scenario_mod.Limits, float]:
+    def _settings(self) -> tuple[int, float, scenario_mod.Lidar, scenario_mod.Limits, float]:
         # the bench's scenarios keep the defaults
         physics = scenario_mod.Physics()
-        return _DEFAULT_HISTORY, scenario_mod.Lidar(), scenario_mod.Limits(), physics.control_period_s
+        dt = scenario_mod.HISTORY_DT_S
+        return _DEFAULT_HISTORY, dt, scenario_mod.Lidar(), scenario_mod.Limits(), physics.control_period_s
 
     def _build(self, seed: int, options: dict[str, Any]) -> episode_mod.Episode:
         from twin.bench import episodes, picks, runner, windows

@@ -391,8 +391,8 @@ def _preset_params(name: str, weights: dict[str, str]) -> dict[str, Any]:
     return params
 
 
-def test_the_presets_without_a_learned_predictor_are_the_tuned_mppi():
-    assert sorted(set(PRESETS) - set(LEARNED_PRESETS)) == ["mppi-tuned"]
+def test_the_presets_without_a_learned_predictor_are_the_tuned_mppi_and_the_rl_policies():
+    assert sorted(set(PRESETS) - set(LEARNED_PRESETS)) == ["cql", "mppi-tuned", "td3", "td3-bc"]
 
 
 @pytest.mark.parametrize("name", LEARNED_PRESETS)

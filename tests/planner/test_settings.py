@@ -33,10 +33,18 @@ def test_a_predictor_spec_is_what_the_predictor_says_of_itself(name):
     assert settings.LEARNED_STEP_S == STEP_S
 
 
-@pytest.mark.parametrize("name", registry.names())
+# `policy` runs a weights file it must be given; its presets (td3, td3-bc, cql) name the shipped ones
+@pytest.mark.parametrize("name", [n for n in registry.names() if n != "policy"])
 def test_check_accepts_every_planner_as_shipped(name):
     settings.check(name, {}, 0.4)
     registry.check(name, CONTEXT, {})
+
+
+def test_the_policy_planner_needs_its_weights_named():
+    with pytest.raises(ParameterError, match="weights: name a policy file") as e:
+        settings.check("policy", {}, 0.4)
+    assert e.value.key == ("weights",)
+    settings.check("policy", {"weights": settings.POLICY_WEIGHTS["td3"]}, 0.4)
 
 
 BAD = [
