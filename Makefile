@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 SCENARIO ?= scenarios/default.yaml
 PYTEST_ARGS ?=
 
-.PHONY: run test format test-ray soak bench clean
+.PHONY: run test format test-ray test-rl soak bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -35,6 +35,12 @@ test-ray:
 	.venv-ray/bin/python -m pip install --quiet -e '.[test,ray]'
 	.venv-ray/bin/python -m pytest -q tests/test_bench_runner.py -k ray
 
+# the RL trainers (stable-baselines3, d3rlpy), in a venv of their own with the optional `rl` extra
+test-rl:
+	test -x .venv-rl/bin/python || $(PYTHON) -m venv .venv-rl
+	.venv-rl/bin/python -m pip install --quiet -e '.[test,rl]'
+	.venv-rl/bin/python -m pytest -q tests/test_rl_train.py
+
 soak: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow -s $(PYTEST_ARGS)
 
@@ -42,4 +48,4 @@ bench: $(STAMP)
 	for script in benchmarks/*.py; do $(BIN)/python $$script || exit 1; done
 
 clean:
-	rm -rf $(VENV) .venv-ray .pytest_cache renders/*/
+	rm -rf $(VENV) .venv-ray .venv-rl .pytest_cache renders/*/

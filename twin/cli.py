@@ -109,14 +109,19 @@ def main(argv: list[str] | None = None) -> int:
     regress_p.add_argument("--golden-dir", type=Path, default=REPO / "tests" / "golden")
     regress_p.add_argument("--data-dir", type=Path, default=None, help="ETH/UCY data directory (default: $TWIN_DATA)")
 
-    train_p = sub.add_parser("train", help="train a human-motion model (NAR or NIAR) on ETH/UCY, leaving univ out")
-    train_p.add_argument("model", choices=("nar", "niar"))
+    train_p = sub.add_parser(
+        "train",
+        help="train a human-motion model (NAR or NIAR) on ETH/UCY, leaving univ out, or an RL baseline "
+        "(td3 online in twin.gym, td3-bc and cql offline from the recorded people; needs the rl extra)",
+    )
+    train_p.add_argument("model", choices=("nar", "niar", *RL_MODELS))
     train_p.add_argument("--data-dir", type=Path, default=None, help="ETH/UCY data directory (default: $TWIN_DATA)")
     train_p.add_argument(
         "--steps",
         type=int,
         default=None,
-        help="optimiser steps (default: the model's, planner.models.train.MODEL_DEFAULTS)",
+        help="optimiser steps (default: the model's, planner.models.train.MODEL_DEFAULTS; RL: environment or "
+        "update steps, twin.rl.train.DEFAULTS)",
     )
     train_p.add_argument("--seed", type=int, default=0)
     train_p.add_argument(
@@ -130,12 +135,27 @@ def main(argv: list[str] | None = None) -> int:
         "--checkpoint",
         type=Path,
         default=None,
-        help="checkpoint rewritten during training (default: renders/train/<model>.ckpt)",
+        help="checkpoint rewritten during training (default: renders/train/<model>.ckpt; for td3, td3-bc "
+        "and cql a folder, default renders/train/<model>/: last.pt, best.pt, the library's state, eval.jsonl)",
     )
     train_p.add_argument("--resume", action="store_true", help="continue the run saved in --checkpoint")
     train_p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    train_p.add_argument("--batch", type=int, default=256, help="windows per step")
-    train_p.add_argument("--eval-every", type=int, default=250, help="steps between validation passes and checkpoints")
+    train_p.add_argument(
+        "--batch", type=int, default=None, help="windows per step (default: 256; RL: transitions, rl.train.DEFAULTS)"
+    )
+    train_p.add_argument(
+        "--eval-every",
+        type=int,
+        default=None,
+        help="steps between validations and checkpoints (default: 250; RL: twin.rl.train.DEFAULTS)",
+    )
+    train_p.add_argument(
+        "--init",
+        type=Path,
+        default=None,
+        help="td3: start from a td3-bc run's checkpoint folder (its library.d3: actor and critics), as the "
+        "authors pretrained their TD3",
+    )
     train_p.add_argument(
         "--goal-noise",
         type=float,
@@ -574,9 +594,21 @@ def _dataset_split(arg: Path | None):
         raise scenario_mod.DataDirError(str(e)) from None
 
 
+RL_MODELS = ("td3", "td3-bc", "cql")
+NAR_ONLY = ("goal_noise", "ml_weight", "tracked_velocity", "max_windows", "resume")
+
+
 def _train(args: argparse.Namespace) -> int:
     import shlex
     import time
+
+    if args.model in RL_MODELS:
+        return _train_rl(args)
+    if args.init is not None:
+        print("error: --init is for td3 (a td3-bc run to start from)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    args.batch = 256 if args.batch is None else args.batch
+    args.eval_every = 250 if args.eval_every is None else args.eval_every
 
     import torch
 
@@ -658,6 +690,63 @@ def _train(args: argparse.Namespace) -> int:
     print(
         f"wrote {out}: step {result.step}, train loss {result.train_loss:.4f}, best validation NLL "
         f"{result.best_val_nll:.4f} nats/step, {result.seconds:.0f} s of training (checkpoint {checkpoint})"
+    )
+    return EXIT_OK
+
+
+def _train_rl(args: argparse.Namespace) -> int:
+    """`twin train td3|td3-bc|cql` (twin.rl.train): the rl extra's libraries, the tune split's data."""
+    import shlex
+
+    given = [f"--{k.replace('_', '-')}" for k in NAR_ONLY if getattr(args, k) not in (None, False)]
+    try:
+        if given:
+            raise ValueError(f"{', '.join(given)}: options of nar and niar, not of {args.model}")
+        if args.init is not None and args.model != "td3":
+            raise ValueError("--init is for td3 (a td3-bc run to start from)")
+        import importlib.util
+
+        missing = [m for m in ("stable_baselines3", "d3rlpy") if importlib.util.find_spec(m) is None]
+        if missing:
+            raise ValueError(f"{args.model} trains with the rl extra (no {', '.join(missing)}): pip install -e '.[rl]'")
+        from twin.rl import train as rl_train
+
+        cfg = rl_train.RLConfig.for_algorithm(
+            args.model, steps=args.steps, seed=args.seed, eval_every=args.eval_every, batch=args.batch
+        )
+        out = args.out or REPO / "renders" / "train" / f"{args.model}.pt"
+        folder = args.checkpoint or REPO / "renders" / "train" / args.model
+        if args.init is not None:
+            rl_train.check_init(args.init)
+            if Path(args.init).resolve() == Path(folder).resolve():
+                raise ValueError(f"--checkpoint {folder} is the --init run's folder: give the td3 run its own")
+        if Path(out).resolve().parent == Path(folder).resolve() and Path(out).name in ("best.pt", "last.pt"):
+            raise ValueError(f"--out {out}: the checkpoint folder's own {Path(out).name}; give another path")
+        atomic.check_writable(out, "--out")
+        atomic.check_writable(folder, "--checkpoint", folder=True)
+        d = scenario_mod.data_dir_of(args.data_dir)
+        if d is None:
+            raise scenario_mod.DataDirError("no data directory: pass --data-dir DIR or set TWIN_DATA=DIR")
+        scenario_mod.check_data_dir(d)
+    except (ValueError, scenario_mod.DataDirError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    meta = {"command": "twin " + " ".join(shlex.quote(a) for a in args.argv), "init": str(args.init or "")}
+    try:
+        result = rl_train.run(cfg, d.resolve(), out, folder, not args.no_progress, meta, init=args.init)
+    except OSError as e:
+        print(f"error: {_os_error(e, folder, out)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except rl_train.ExportError as e:  # a bug, not the input: the checkpoints so far are kept
+        print(f"error: {e} (the checkpoints so far are in {folder})", file=sys.stderr)
+        return 1
+    except ValueError as e:  # an --init run of other networks
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(
+        f"wrote {out}: the policy of step {result['best_step']} (validation success {result['best_success']:.2f} "
+        f"on {result['validation']['episodes']} tune picks); {result['run_seconds']:.0f} s of training and validation "
+        f"(checkpoints in {folder})"
     )
     return EXIT_OK
 

@@ -67,10 +67,16 @@ class Takeover:
     yaw_rate_radps: float  # wrapped change of direction from p6 - p5 to p7 - p6, / 0.4 s, before clipping
     goal_xy: np.ndarray  # (2,) the person's position at step 56
     person_path_m: float  # sum of the person's step lengths from step 7 to step 56 (FB's reference)
+    steps_xy: np.ndarray  # (57, 2) the person's positions at steps 0..56 (the offline RL data walks them)
 
     @property
     def start_xy(self) -> np.ndarray:
         return self.observed_xy[-1]
+
+    @property
+    def robot_past(self) -> RobotPast:
+        """The robot's observed history before t = 0: the person's observed steps before the takeover."""
+        return RobotPast(self.observed_xy[:-1], STEP_S)
 
 
 def _person(tracks: TrackSet, ped_id: int, frames: np.ndarray) -> np.ndarray:
@@ -113,6 +119,7 @@ def takeover(window: Window, ped_id: int, tracks: TrackSet) -> Takeover:
         yaw_rate_radps=turn / STEP_S,
         goal_xy=xy[GOAL_STEP].copy(),
         person_path_m=float(np.hypot(*np.diff(xy[TAKEOVER_STEP:], axis=0).T).sum()),
+        steps_xy=xy,
     )
 
 
@@ -213,10 +220,9 @@ def build(
         timeout_s=timeout_s,
         scenes=scenes,
     )
-    past = RobotPast(take.observed_xy[:-1], STEP_S)  # the person's observed steps before the takeover
     where = data_dir / recording_files(window.file)[0]  # what errors name as the scenario's place
     try:
-        episode = Episode.build(sc, where, data_dir, tracks, world_factory, past)
+        episode = Episode.build(sc, where, data_dir, tracks, world_factory, take.robot_past)
     except scenario_mod.GoalOutOfReach as e:  # checked as any scenario's goal is, among the scene's obstacles
         raise GoalInObstacle(
             f"{window.file} frame {window.start_frame} ped {ped_id}: {'; '.join(e.problems)}"

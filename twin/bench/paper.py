@@ -2,8 +2,8 @@
 "Navigating the Human Maze", Table 1 (a) and (b)), as reported: means over the 10 evaluations, in %
 (maxFB as a percentage of the person's path) and ms per step on an RTX 2080Ti.
 
-Keys are the twin's planner names where the twin has that planner; rows the twin does not build
-(the RL baselines) keep the paper's name.
+Keys are the twin's planner names (the RL baselines': `td3`, `td3-bc`, `cql`, trained in the twin by
+`twin train`, as the authors trained theirs in their own environment).
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ TABLE_1 = {
     "dwa-nar": (71.1, 20.4, 44.3, 8.5, 1.7, 154, 42.6),
     "gcbc-nar": (40.3, 59.4, 84.0, 0.3, 0.0, 104, 15.2),
     "gcbc-niar": (47.7, 51.1, 80.6, 1.1, 0.0, 102, 9.0),
-    "CQL": (15.0, 70.7, 87.8, 14.4, 51.7, 211, 2.0),
-    "TD3": (78.1, 21.3, 45.1, 0.6, 2.8, 163, 2.4),
-    "TD3+BC": (26.1, 70.0, 88.2, 0.4, 19.8, 218, 1.9),
+    "cql": (15.0, 70.7, 87.8, 14.4, 51.7, 211, 2.0),
+    "td3": (78.1, 21.3, 45.1, 0.6, 2.8, 163, 2.4),
+    "td3-bc": (26.1, 70.0, 88.2, 0.4, 19.8, 218, 1.9),
     "cem-hybrid": (91.2, 8.6, 32.1, 0.0, 0.7, 136, 35.5),
     "mppi-nar": (89.4, 10.4, 39.5, 0.2, 0.9, 144, 15.8),
     "cem-nar": (89.2, 10.7, 39.5, 0.1, 0.2, 126, 41.0),
