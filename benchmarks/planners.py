@@ -19,9 +19,14 @@ scan of a room with a wall segment (tests/planner/toyworld.py builds the observa
   `mppi_plan_ms`.
 - `pytorch_mppi_command_plus_prepare_ms`: the same plus building the same inputs (people, sub-goal,
   costmap: `SamplingCore.prepare`), which a planner built on pytorch_mppi would also do every step.
+- `pytorch_mppi_vectorised_command_ms` (and `..._plus_prepare_ms`): the same with the cost over the
+  whole horizon at once (pytorch_mppi's terminal cost over its stored states; the running cost
+  zero), its fastest use; checked to give the per-step cost's totals.
 - ratios (target <= 0.7): like for like, `mppi_update_ms / pytorch_mppi_command_ms` (the optimiser)
   and `mppi_plan_ms / pytorch_mppi_command_plus_prepare_ms` (the whole step); and the conservative
-  `mppi_plan_ms / pytorch_mppi_command_ms` (all of our step against their optimiser alone).
+  `mppi_plan_ms / pytorch_mppi_command_ms` (all of our step against their optimiser alone); and
+  issue 14's measure (goal <= 0.35 at 1 thread), `mppi_plan_ms /
+  pytorch_mppi_vectorised_command_plus_prepare_ms`.
 
 Threads: our planners set torch to `threads` (default 1) intra-op threads while planning and
 restore it after; pytorch_mppi runs with torch's process setting. Both are measured with torch's
@@ -90,8 +95,13 @@ def timed(fn, repeats: int = REPEATS) -> list[float]:
     return out
 
 
-def pytorch_mppi_controller(planner, problem):
-    """pytorch_mppi on our problem: same dynamics, costs, K, T, noise and temperature."""
+def pytorch_mppi_controller(planner, problem, vectorised: bool = False):
+    """pytorch_mppi on our problem: same dynamics, costs, K, T, noise and temperature.
+
+    `vectorised`: the same cost over the whole horizon at once, as pytorch_mppi's terminal cost
+    (it is given the stored (1, K, T, 5) states), the running cost zero; its fastest use, since the
+    per-step cost is T small calls.
+    """
     from pytorch_mppi import MPPI
 
     core = planner.core
@@ -129,10 +139,22 @@ def pytorch_mppi_controller(planner, problem):
         coll = torch.sigmoid((gamma - d) * beta).sum(dim=1)
         return w_map * costmap.lookup(xy) + w_coll * coll + w_goal * torch.linalg.vector_norm(xy - goal, dim=-1)
 
+    def horizon_cost(states, actions):
+        xy = states[0, :, :, :2]  # (K, T, 2)
+        d = torch.linalg.vector_norm(xy.unsqueeze(2) - people.unsqueeze(0), dim=-1)  # (K, T, H)
+        coll = torch.sigmoid((gamma - d) * beta).sum(dim=(1, 2))
+        goal_cost = torch.linalg.vector_norm(xy - goal, dim=-1).sum(dim=1)
+        return (
+            w_map * costmap.lookup(xy.reshape(-1, 2)).reshape(xy.shape[:2]).sum(dim=1)
+            + w_coll * coll
+            + w_goal * goal_cost
+        )
+
+    zero = torch.zeros(p.samples, dtype=DTYPE)
     sigma = torch.diag(core.std**2)
     ctrl = MPPI(
         dynamics,
-        running_cost,
+        (lambda state, u, t: zero) if vectorised else running_cost,
         5,
         sigma,
         num_samples=p.samples,
@@ -141,9 +163,11 @@ def pytorch_mppi_controller(planner, problem):
         u_min=dyn.bound_lo,
         u_max=dyn.bound_hi,
         step_dependent_dynamics=True,
+        terminal_state_cost=horizon_cost if vectorised else None,
     )
     state = torch.cat([problem.start, problem.velocity]).to(DTYPE)
-    return lambda: ctrl.command(state)
+    ctrl.state = state
+    return ctrl, lambda: ctrl.command(state)
 
 
 def main() -> None:
@@ -179,9 +203,14 @@ def main() -> None:
             return mean + torch.einsum("k,ktd->td", w, ev.actions - mean)
 
     try:
-        theirs = pytorch_mppi_controller(mppi, problem)
+        per_step, theirs = pytorch_mppi_controller(mppi, problem)
+        horizon, theirs_vec = pytorch_mppi_controller(mppi, problem, vectorised=True)
+        # the two formulations score the same rollouts alike (float32: sums in another order)
+        actions = torch.randn((800, 12, 2), generator=torch.Generator().manual_seed(0), dtype=DTYPE) * 0.3
+        a, b = (c._compute_rollout_costs(actions)[0] for c in (per_step, horizon))
+        assert torch.allclose(a, b, rtol=1e-5, atol=1e-5), float((a - b).abs().max())
     except ImportError:
-        theirs = None
+        theirs = theirs_vec = None
         out["pytorch_mppi"] = "not installed (pip install -e '.[bench]')"
     else:
         import pytorch_mppi
@@ -198,6 +227,10 @@ def main() -> None:
             # what a planner built on pytorch_mppi would also do each step: prepare the same inputs
             sinks["pytorch_mppi_command_plus_prepare_ms"] = []
             fns["pytorch_mppi_command_plus_prepare_ms"] = lambda: (mppi.core.prepare(obs), theirs())
+            sinks["pytorch_mppi_vectorised_command_ms"] = []
+            fns["pytorch_mppi_vectorised_command_ms"] = theirs_vec
+            sinks["pytorch_mppi_vectorised_command_plus_prepare_ms"] = []
+            fns["pytorch_mppi_vectorised_command_plus_prepare_ms"] = lambda: (mppi.core.prepare(obs), theirs_vec())
         for fn in fns.values():
             timed(fn, WARMUP)
         for _ in range(REPEATS):  # interleaved
@@ -211,6 +244,10 @@ def main() -> None:
             row["ratio_plan_over_command"] = row["mppi_plan_ms"] / row["pytorch_mppi_command_ms"]
             row["ratio_plan_over_command_plus_prepare"] = (
                 row["mppi_plan_ms"] / row["pytorch_mppi_command_plus_prepare_ms"]
+            )
+            # issue 14's measure: the whole step against the vectorised cost plus the same preparation
+            row["ratio_plan_over_vectorised_command_plus_prepare"] = (
+                row["mppi_plan_ms"] / row["pytorch_mppi_vectorised_command_plus_prepare_ms"]
             )
         out[label] = row
     torch.set_num_threads(torch_default)
