@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 import pytest
@@ -224,3 +225,175 @@ def test_defaults_are_read_as_rosidl_reads_them() -> None:
     assert cdr._default("string", '"q"') == "q" and cdr._default("string", "'q'") == "q"
     assert cdr._default("string", "\"'q'\"") == "'q'"  # one pair of quotes, as mcap_ros2
     assert cdr._default("float64", "1") == 1.0 and cdr._default("int32", "0x10") == 16
+
+
+# ---------------------------------------------------------------------------------------------
+# Rows: many messages of one template, some primitive leaves varying
+# ---------------------------------------------------------------------------------------------
+
+PERSON = {
+    "header": {"frame_id": "world"},
+    "ns": "people",
+    "type": 3,
+    "pose": {"position": {"z": 0.85}, "orientation": {"x": 0.0}},
+    "scale": {"x": 0.6, "y": 0.6, "z": 1.7},
+}
+PERSON_PATHS = [
+    "header.stamp.sec",
+    "header.stamp.nanosec",
+    "id",
+    "pose.position.x",
+    "pose.position.y",
+    "pose.orientation.z",
+    "pose.orientation.w",
+    "color.r",
+    "color.a",
+    "frame_locked",
+]
+
+
+def _person_columns(n: int, seed: int = 0) -> list:
+    rng = np.random.default_rng(seed)
+    return [
+        np.full(n, 12),
+        rng.integers(0, 10**9, n),
+        rng.integers(-(2**31), 2**31, n),
+        rng.normal(size=n) * 10,
+        rng.normal(size=n).tolist(),  # a list converts as an array does
+        rng.normal(size=n),
+        rng.normal(size=n),
+        rng.uniform(size=n),
+        rng.uniform(size=n).astype(np.float32),
+        rng.integers(0, 2, n).astype(bool),
+    ]
+
+
+def _as_dicts(template: dict, paths: list[str], columns: list) -> list[dict]:
+    """The messages a block stands for, one dict each, as the per-message path takes them."""
+    out = []
+    for r in range(len(columns[0])):
+        m = template
+        for path, column in zip(paths, columns):
+            value = column[r]
+            m = cdr._set(m, path.split("."), value.item() if isinstance(value, np.generic) else value)
+        out.append(m)
+    return out
+
+
+def _at(start: int) -> bytearray:
+    return bytearray(cdr.HEADER + b"\x07" * start)
+
+
+def test_rows_layout_worked_by_hand() -> None:
+    layout = cdr.RowLayout("visualization_msgs/Marker", PERSON, PERSON_PATHS[:8])
+    # from offset 0: sec 0, nanosec 4; frame_id's count at 8, "world\0" 12..18; ns's count at 20 (aligned
+    # to 4), "people\0" 24..31; id at 32, type 36, action 40; position x at 48 (aligned to 8: 44 -> 48),
+    # y 56, z 64; orientation x 72, y 80, z 88, w 96; scale 104..128; colour r at 128
+    base, offsets = layout._phases[0]
+    assert offsets == [0, 4, 32, 48, 56, 88, 96, 128]
+    # from offset 1 the row's own offsets: sec at stream offset 4 (row 3), nanosec 7; frame_id's count at 11,
+    # its 6 bytes 15..21; ns's count at 23, "people\0" 27..34; id 35 (stream 36); position x at stream 48,
+    # row 47; orientation z 87, w 95; colour r 127 (stream 128)
+    assert layout._phases[1][1] == [3, 7, 35, 47, 55, 87, 95, 127]
+    # the whole row from offset 0: colour to 144; lifetime 144..152; frame_locked 152; points' and colors'
+    # counts 156..164 (padded from 153); texture_resource "": count 164, NUL 168; texture: stamp 172..180,
+    # frame_id "" 180..185, format "" 188..193, data's count 196..200; uv_coordinates' count 200..204;
+    # text "" 204..209; mesh_resource "" 212..217; mesh_file: filename "" 220..225, data's count 228..232;
+    # mesh_use_embedded_materials 232: 233 bytes
+    assert len(base) == 233 == len(cdr.encoder("visualization_msgs/Marker")(PERSON)) - 4
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 37])
+def test_rows_give_the_per_message_bytes_from_every_starting_offset(n: int) -> None:
+    layout = cdr.RowLayout("visualization_msgs/Marker", PERSON, PERSON_PATHS)
+    columns = _person_columns(n)
+    block = layout.rows(columns)
+    assert len(block) == n
+    encode_into = cdr._encode_into("visualization_msgs/Marker")
+    for start in range(8):
+        ours, theirs = _at(start), _at(start)
+        block.write(ours, "visualization_msgs/Marker")
+        for m in _as_dicts(PERSON, PERSON_PATHS, columns):
+            encode_into(theirs, m)
+        assert ours == theirs, start
+
+
+def test_rows_among_message_dicts_in_a_sequence() -> None:
+    # blocks and dicts mixed, so that blocks start at several offsets; a Path's poses too
+    layout = cdr.RowLayout("visualization_msgs/Marker", PERSON, PERSON_PATHS)
+    gone = cdr.RowLayout("visualization_msgs/Marker", {"ns": "people", "action": 2}, ["id"])
+    a, b = _person_columns(5, seed=1), _person_columns(3, seed=2)
+    odd = {"ns": "x", "text": "ab"}
+    ours = {"markers": [odd, layout.rows(a), gone.rows([[4, 9]]), odd, layout.rows(b), layout.rows(_person_columns(0))]}
+    listed = {
+        "markers": [
+            odd,
+            *_as_dicts(PERSON, PERSON_PATHS, a),
+            *_as_dicts({"ns": "people", "action": 2}, ["id"], [[4, 9]]),
+            odd,
+            *_as_dicts(PERSON, PERSON_PATHS, b),
+        ]
+    }
+    data = cdr.encoder("visualization_msgs/MarkerArray")(ours)
+    assert data == _theirs("visualization_msgs/MarkerArray")(listed)
+    assert len(_decode("visualization_msgs/MarkerArray", data).markers) == 2 + 5 + 2 + 3
+    pose = {"header": {"frame_id": "world"}, "pose": {"orientation": {"x": 0.0}}}
+    paths = ["header.stamp.nanosec", "pose.position.x", "pose.orientation.w"]
+    columns = [[1, 2, 3], [0.5, -1.0, 2.0], [None, 0.0, 0.5]]  # None: the field's default (w: 1)
+    poses = cdr.RowLayout("geometry_msgs/PoseStamped", pose, paths).rows(columns)
+    path = {"header": HEADER, "poses": [poses]}
+    listed = {"header": HEADER, "poses": _as_dicts(pose, paths, columns)}
+    assert cdr.encoder("nav_msgs/Path")(path) == _theirs("nav_msgs/Path")(listed)
+    with pytest.raises(ValueError, match="rows of visualization_msgs/Marker given for a sequence of"):
+        cdr.encoder("nav_msgs/Path")({"poses": [layout.rows(a)]})
+
+
+@pytest.mark.parametrize(
+    ("path", "what"),
+    [
+        ("pose", "is a message"),
+        ("ns", "is a string"),
+        ("header.frame_id", "is a string"),
+        ("points", "is an array"),
+        ("points.x", "goes through 'points'"),
+        ("id.x", "goes through 'id'"),
+        ("pose.position.q", "has no field 'q'"),
+    ],
+)
+def test_rows_vary_only_primitive_leaves(path: str, what: str) -> None:
+    with pytest.raises(ValueError, match=what):
+        cdr.RowLayout("visualization_msgs/Marker", PERSON, [path])
+
+
+@pytest.mark.parametrize(
+    ("path", "value"),
+    [
+        ("color.r", 1e39),  # beyond float32
+        ("color.r", 3.4028235e38),  # beyond float32's largest, but rounds to it: held
+        ("color.r", np.finfo(np.float32).max.item()),
+        ("color.r", math.inf),  # an infinity is a float32
+        ("id", 2**31),
+        ("id", 2**31 - 1),
+        ("id", -(2**31) - 1),
+        ("id", 2.9),  # int() truncates
+        ("id", math.nan),
+        ("header.stamp.nanosec", -1),
+        ("header.stamp.nanosec", 2**32 - 1),
+        ("pose.position.x", 10**400),  # no float64
+    ],
+)
+def test_rows_convert_and_refuse_values_as_the_per_message_path(path: str, value) -> None:
+    layout = cdr.RowLayout("visualization_msgs/Marker", PERSON, [path])
+    message = cdr._set(PERSON, path.split("."), value)
+    try:
+        expected = cdr.encoder("visualization_msgs/Marker")(message)
+    except (OverflowError, ValueError, struct.error):
+        with pytest.raises((OverflowError, ValueError), match=path.replace(".", r"\.")):
+            layout.rows([[value]])
+        with pytest.raises((OverflowError, ValueError)):
+            layout.rows([np.array([value])])
+        return
+    for column in ([value], np.array([value])):
+        buf = bytearray(cdr.HEADER)
+        layout.rows([column]).write(buf, "visualization_msgs/Marker")
+        assert bytes(buf) == expected, column

@@ -583,3 +583,79 @@ def test_no_log_flag(tmp_path: Path, scenario_file: Path) -> None:
         )
         assert r.returncode == 0, r.stderr
         assert sorted(p.name for p in out.iterdir()) == sorted(["metrics.json", "scenario.resolved.yaml", *expected])
+
+
+def _people_markers_as_dicts(view, t: int, previous: set[int], radius_m: float, height_m: float) -> list[dict]:
+    """/people as the recorder built it before row layouts, one dict a marker: the bytes to keep."""
+    stamp = {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000}
+    tracked = set(np.asarray(view.observation.people_ids).tolist())
+    markers, now = [], set()
+    for i in np.flatnonzero(view.people_visible).tolist():
+        pid = int(view.people_ids[i])
+        now.add(pid)
+        x, y = view.people_xy[i].tolist()
+        yaw = float(view.people_heading_rad[i])
+        markers.append(
+            {
+                "header": {"stamp": stamp, "frame_id": "world"},
+                "ns": "people",
+                "id": pid,
+                "type": ros_msgs.MARKER_CYLINDER,
+                "action": ros_msgs.MARKER_ADD,
+                "pose": {
+                    "position": {"x": x, "y": y, "z": height_m / 2},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)},
+                },
+                "scale": {"x": 2 * radius_m, "y": 2 * radius_m, "z": height_m},
+                "color": {"r": 0.25, "g": 0.45, "b": 0.75, "a": 0.8}
+                if pid in tracked
+                else {"r": 0.6, "g": 0.6, "b": 0.6, "a": 0.5},
+            }
+        )
+    for pid in sorted(previous - now):
+        markers.append({"header": {"stamp": stamp, "frame_id": "world"}, "ns": "people", "id": pid, "action": 2})
+    previous.clear()
+    previous.update(now)
+    return markers
+
+
+def test_people_markers_and_plans_as_rows_are_the_dicts_bytes(run: Run, tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from twin import cdr
+
+    rec = recording.Recorder(tmp_path / "rows.mcap", run.episode)
+    written: list[tuple[str, dict]] = []
+    rec._write = lambda topic, t, message: written.append((topic, message))  # the messages, not the file
+    rng = np.random.default_rng(5)
+    ids = np.array([7, 3, 12, 40, 41, 2**31 - 1])
+    previous: set[int] = set()
+    markers = cdr.encoder("visualization_msgs/MarkerArray")
+    for step, visible in enumerate([[1, 1, 1, 0, 1, 1], [0, 1, 1, 1, 0, 1], [0, 0, 0, 0, 0, 0], [1, 1, 0, 0, 0, 0]]):
+        t = 1_000_000_000 * step + 37 + step * 999_999_000
+        view = SimpleNamespace(
+            people_ids=ids,
+            people_xy=rng.normal(size=(len(ids), 2)) * 5,
+            people_heading_rad=rng.uniform(-7, 7, len(ids)),
+            people_visible=np.array(visible, dtype=bool),
+            observation=SimpleNamespace(people_ids=ids[rng.uniform(size=len(ids)) < 0.5]),
+        )
+        ours = markers({"markers": rec._people_markers(view, t)})
+        theirs = _people_markers_as_dicts(view, t, previous, rec._person_r, rec._person_h)
+        assert ours == markers({"markers": theirs}), step
+        plan = np.column_stack([rng.normal(size=(4 + step, 2)), rng.uniform(-4, 4, 4 + step)])
+        rec._write_plan(plan, t)
+        poses = [
+            {
+                "header": {"stamp": {"sec": t // 10**9, "nanosec": t % 10**9}, "frame_id": "world"},
+                "pose": {
+                    "position": {"x": x, "y": y, "z": 0.0},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)},
+                },
+            }
+            for x, y, yaw in plan.tolist()
+        ]
+        path = cdr.encoder("nav_msgs/Path")
+        topic, message = written.pop()
+        assert topic == "/plan" and path(message) == path({"header": message["header"], "poses": poses})
+    assert rec.abort("test") is None  # no step written: no file

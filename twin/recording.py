@@ -55,6 +55,7 @@ SIGINT/SIGTERM becomes `Interrupted` only between writes, and the CLI can still 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import os
@@ -112,6 +113,15 @@ _PERSON_UNTRACKED = {"r": 0.6, "g": 0.6, "b": 0.6, "a": 0.5}
 _SAMPLE = {"r": 0.5, "g": 0.5, "b": 0.5, "a": 0.35}
 _PREDICTION = {"r": 0.9, "g": 0.5, "b": 0.1, "a": 0.9}
 _SAMPLE_WIDTH_M, _PREDICTION_WIDTH_M = 0.01, 0.03
+# by tracked 0/1; float32 as ColorRGBA holds them (the same rounding as a dict's floats get)
+_PERSON_COLOURS = np.array([[*_PERSON_UNTRACKED.values()], [*_PERSON_TRACKED.values()]], dtype=np.float32)
+
+# the leaves that vary between rows of one message (/people's markers, /plan's poses; `twin.cdr.RowLayout`),
+# the rest being each layout's template
+_STAMP_PATHS = ["header.stamp.sec", "header.stamp.nanosec", "id"]
+_POSE_PATHS = ["pose.position.x", "pose.position.y", "pose.orientation.z", "pose.orientation.w"]
+_PERSON_PATHS = [*_STAMP_PATHS, *_POSE_PATHS, *(f"color.{c}" for c in "rgba")]
+_NO_ROTATION = {"orientation": {"w": 1.0}}
 
 
 # --------------------------------------------------------------------------------------------
@@ -167,8 +177,9 @@ def _header(t_ns: int, frame: str) -> dict[str, Any]:
     return {"stamp": _stamp(t_ns), "frame_id": frame}
 
 
-def _yaw_quat(yaw: float) -> dict[str, float]:
-    return {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2), "w": math.cos(yaw / 2)}
+def _stamps(stamp: dict[str, int], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A stamp's sec and nanosec columns for n rows, in Time's own types (int32, uint32)."""
+    return np.full(n, stamp["sec"], dtype=np.int32), np.full(n, stamp["nanosec"], dtype=np.uint32)
 
 
 def _xyz(v: np.ndarray) -> dict[str, float]:
@@ -181,9 +192,44 @@ def _quat_wxyz(q: np.ndarray) -> dict[str, float]:
 
 
 def _points(xy: np.ndarray, z: float) -> np.ndarray:
-    """(N, 3) geometry_msgs/Point rows (x, y, z), the form `twin.cdr` writes at once."""
-    xy = np.asarray(xy, dtype=float)[:, :2]
-    return np.column_stack([xy, np.full(len(xy), float(z))])
+    """(..., 3) geometry_msgs/Point rows (x, y, z) of (..., >=2) positions, the form `twin.cdr` writes at
+    once; (N, T, 2) paths give N (T, 3) arrays at once."""
+    xy = np.asarray(xy, dtype=float)[..., :2]
+    return np.concatenate([xy, np.full((*xy.shape[:-1], 1), float(z))], axis=-1)
+
+
+@functools.cache
+def _plan_layout() -> cdr.RowLayout:
+    """/plan's poses as a row layout: stamp, position x, y and the heading's quaternion vary."""
+    template = {
+        "header": {"frame_id": WORLD_FRAME},
+        "pose": {"position": {"z": 0.0}, "orientation": {"x": 0.0, "y": 0.0}},
+    }
+    paths = ["header.stamp.sec", "header.stamp.nanosec", *_POSE_PATHS]
+    return cdr.RowLayout("geometry_msgs/PoseStamped", template, paths)
+
+
+def _yaw_quats(yaw: list[float]) -> np.ndarray:
+    """(2, N): the z and w of each yaw's quaternion about +z. math's sin and cos, one value at a time:
+    numpy's vectorised ones may differ from them in the last bit, which would change the log's bytes."""
+    return np.array([[math.sin(h / 2) for h in yaw], [math.cos(h / 2) for h in yaw]])
+
+
+@functools.cache
+def _people_layouts(radius_m: float, height_m: float) -> tuple[cdr.RowLayout, cdr.RowLayout]:
+    """The /people markers as row layouts: a person's CYLINDER, and the DELETE of one who left."""
+    header = {"frame_id": WORLD_FRAME}
+    person = {
+        "header": header,
+        "ns": "people",
+        "type": ros_msgs.MARKER_CYLINDER,
+        "action": ros_msgs.MARKER_ADD,
+        "pose": {"position": {"z": height_m / 2}, "orientation": {"x": 0.0, "y": 0.0}},
+        "scale": {"x": 2 * radius_m, "y": 2 * radius_m, "z": height_m},
+    }
+    gone = {"header": header, "ns": "people", "action": ros_msgs.MARKER_DELETE}
+    marker = "visualization_msgs/Marker"
+    return cdr.RowLayout(marker, person, _PERSON_PATHS), cdr.RowLayout(marker, gone, _STAMP_PATHS)
 
 
 def _occupancy_grid(grid: papi.OccupancyGrid, t_ns: int) -> dict[str, Any]:
@@ -206,6 +252,15 @@ def _occupancy_grid(grid: papi.OccupancyGrid, t_ns: int) -> dict[str, Any]:
 
 
 def _json(value: Any) -> str:
+    # json.dumps' own texts for the common values (repr of a finite float, of an int), without its
+    # per-call setup; anything else goes to it
+    kind = type(value)
+    if kind is float and math.isfinite(value):
+        return float.__repr__(value)
+    if kind is bool or value is None:
+        return "null" if value is None else "true" if value else "false"
+    if kind is int:
+        return int.__repr__(value)
     if isinstance(value, (np.floating, np.integer, np.bool_)):
         value = value.item()
     return json.dumps(value)
@@ -268,6 +323,7 @@ class Recorder:
         self._person_r = sc.people.radius_m if sc.people is not None else scenario_mod.PERSON_RADIUS_M
         self._person_h = sc.people.height_m if sc.people is not None else 1.7
         self._has_people = len(episode.people_ids) > 0
+        self._person_rows, self._gone_rows = _people_layouts(self._person_r, self._person_h)
         world = episode.world
         self._data, self._base = world.data, world.base_body
         laser_pos, laser_quat = episode.lidar.position_in_base_m, episode.lidar.quat_in_base_wxyz
@@ -477,34 +533,22 @@ class Recorder:
         )
         self._write("/metrics", t, self._metrics(view, t))
 
-    def _people_markers(self, view: StepView, t: int) -> list[dict[str, Any]]:
+    def _people_markers(self, view: StepView, t: int) -> list[cdr.Rows]:
+        """A CYLINDER per person on stage, in body order, then a DELETE per person who left, by id."""
+        visible = np.flatnonzero(view.people_visible)
+        ids = view.people_ids[visible]
+        n = len(ids)
+        stamp = _stamp(t)
+        quat = _yaw_quats(view.people_heading_rad[visible].tolist())
+        id_list = ids.tolist()
         tracked = set(np.asarray(view.observation.people_ids).tolist())
-        markers = []
-        now = set()
-        half_h = self._person_h / 2
-        for i in np.flatnonzero(view.people_visible).tolist():
-            pid = int(view.people_ids[i])
-            now.add(pid)
-            x, y = view.people_xy[i].tolist()
-            markers.append(
-                {
-                    "header": _header(t, WORLD_FRAME),
-                    "ns": "people",
-                    "id": pid,
-                    "type": ros_msgs.MARKER_CYLINDER,
-                    "action": ros_msgs.MARKER_ADD,
-                    "pose": {
-                        "position": {"x": x, "y": y, "z": half_h},
-                        "orientation": _yaw_quat(float(view.people_heading_rad[i])),
-                    },
-                    "scale": {"x": 2 * self._person_r, "y": 2 * self._person_r, "z": self._person_h},
-                    "color": _PERSON_TRACKED if pid in tracked else _PERSON_UNTRACKED,
-                }
-            )
-        for pid in sorted(self._previous_people - now):
-            markers.append(
-                {"header": _header(t, WORLD_FRAME), "ns": "people", "id": pid, "action": ros_msgs.MARKER_DELETE}
-            )
+        colour = _PERSON_COLOURS.T[:, np.array([pid in tracked for pid in id_list], dtype=np.intp)]
+        xy = np.ascontiguousarray(view.people_xy[visible].T)
+        markers = [self._person_rows.rows([*_stamps(stamp, n), ids, *xy, *quat, *colour])]
+        now = set(id_list)
+        gone = sorted(self._previous_people - now)
+        if gone:
+            markers.append(self._gone_rows.rows([*_stamps(stamp, len(gone)), gone]))
         self._previous_people = now
         return markers
 
@@ -523,14 +567,10 @@ class Recorder:
             self._had["/plan"] = False
             return
         self._had["/plan"] = True
-        poses = [
-            {
-                "header": _header(t, WORLD_FRAME),
-                "pose": {"position": {"x": x, "y": y, "z": 0.0}, "orientation": _yaw_quat(yaw)},
-            }
-            for x, y, yaw in np.asarray(plan, dtype=float)[:, :3].tolist()
-        ]
-        self._write("/plan", t, {"header": _header(t, WORLD_FRAME), "poses": poses})
+        x, y, yaw = np.asarray(plan, dtype=float)[:, :3].T
+        stamp = _stamp(t)
+        poses = _plan_layout().rows([*_stamps(stamp, len(x)), x, y, *_yaw_quats(yaw.tolist())])
+        self._write("/plan", t, {"header": _header(t, WORLD_FRAME), "poses": [poses]})
 
     def _write_strips(
         self,
@@ -554,19 +594,21 @@ class Recorder:
             return
         self._had[topic] = True
         ids_list = np.arange(len(paths)).tolist() if ids is None else np.asarray(ids).tolist()
-        markers = [{"header": _header(t, WORLD_FRAME), "ns": ns, "action": ros_msgs.MARKER_DELETEALL}]
-        for pid, path in zip(ids_list, paths):
+        header = _header(t, WORLD_FRAME)  # one for all: the encoder only reads the dicts
+        scale = {"x": width_m}
+        markers = [{"header": header, "ns": ns, "action": ros_msgs.MARKER_DELETEALL}]
+        for pid, points in zip(ids_list, _points(paths, 0.0)):
             markers.append(
                 {
-                    "header": _header(t, WORLD_FRAME),
+                    "header": header,
                     "ns": ns,
                     "id": int(pid),
                     "type": ros_msgs.MARKER_LINE_STRIP,
                     "action": ros_msgs.MARKER_ADD,
-                    "pose": {"orientation": {"w": 1.0}},
-                    "scale": {"x": width_m},
+                    "pose": _NO_ROTATION,
+                    "scale": scale,
                     "color": color,
-                    "points": _points(path, 0.0),
+                    "points": points,
                 }
             )
         self._write(topic, t, {"markers": markers})
