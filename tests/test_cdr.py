@@ -397,3 +397,12 @@ def test_rows_convert_and_refuse_values_as_the_per_message_path(path: str, value
         buf = bytearray(cdr.HEADER)
         layout.rows([column]).write(buf, "visualization_msgs/Marker")
         assert bytes(buf) == expected, column
+
+
+def test_rows_are_refused_outside_a_sequence() -> None:
+    # a block stands for messages only in a T[] field; as one message field it is an error, even when
+    # empty (an empty block is no absent message, whose defaults would be written)
+    layout = cdr.RowLayout("geometry_msgs/Pose", {}, ["position.x"])
+    for block in (layout.rows([[1.0]]), layout.rows([[]])):
+        with pytest.raises(TypeError, match=r"only in a sequence \(T\[\]\) field"):
+            cdr.encoder("geometry_msgs/PoseStamped")({"pose": block})

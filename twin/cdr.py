@@ -594,6 +594,13 @@ class Rows:
     def __len__(self) -> int:
         return self.n
 
+    def __bool__(self) -> bool:  # an empty block is still a block, never an absent message
+        return True
+
+    def get(self, name: str) -> Any:
+        # what a message's function asks of its value: a block given anywhere but a sequence
+        raise TypeError(f"rows of {self.layout.type_name} stand for messages only in a sequence (T[]) field")
+
     def write(self, buf: bytearray, type_name: str) -> None:
         """Append the N messages at the buffer's end (`type_name`: the sequence's element type)."""
         if type_name != self.layout.type_name:
