@@ -361,6 +361,100 @@ def test_log_rerenders_like_the_live_video(tmp_path: Path, recorded_run) -> None
     assert diff.mean() < 0.05 and (diff > 24).mean() < 1e-4, (diff.mean(), (diff > 24).mean())
 
 
+def test_overlays_kept_between_frames_draw_what_a_rebuild_draws(tmp_path: Path, gl_ready: None) -> None:
+    # the renderer leaves the overlay geoms in its scene from frame to frame and rewrites only what
+    # moved; a renderer that forgets them before every frame rebuilds them all, as it did before
+    from twin import render
+
+    ep = _episode(
+        write_scenario(
+            tmp_path,
+            (REPO / "scenarios" / "default.yaml")
+            .read_text()
+            .replace("file: crowds/crossing.txt", f"file: {REPO / 'scenarios/crowds/crossing.txt'}")
+            .replace("timeout_s: 40.0", "timeout_s: 1.5"),
+        )
+    )
+    snapshot = render.Snapshots(ep.scenario.lidar_every)
+    snaps = []
+    ep.run(step_observers=(lambda view: snaps.append(snapshot(view)),))
+
+    class Rebuilding(render.SceneRenderer):
+        def render(self, *args):
+            self._drawn = None
+            return super().render(*args)
+
+    class Frames:
+        def __init__(self) -> None:
+            self.frames: list[np.ndarray] = []
+
+        def write(self, frame: np.ndarray) -> None:
+            self.frames.append(frame)
+
+    opts = render.VideoOptions(camera="chase", fps=25.0, width=160, height=120)
+    videos = []
+    for kind in (render.SceneRenderer, Rebuilding):
+        scene, frames = kind(ep.world, ep.scenario, opts, ep.people_ids), Frames()
+        try:
+            video = render.Video(scene, frames, "clip")
+            for snap in snaps:
+                video.push(snap)
+            video.finish()
+        finally:
+            scene.close()
+        videos.append(np.array(frames.frames))
+    kept, rebuilt = videos
+    assert len(kept) == 38 and snaps[-1].samples_world is not None and snaps[-1].scan_hits_world is not None
+    assert np.array_equal(kept, rebuilt)
+
+
+def test_the_writer_thread_keeps_every_frame_in_order(tmp_path: Path) -> None:
+    from twin import render
+
+    levels = np.arange(20, 240, 10, dtype=np.uint8)
+    with render.VideoWriter(tmp_path / "grey.mp4", 64, 48, 10.0, crf=0) as writer:
+        frame = np.empty((48, 64, 3), np.uint8)
+        for level in levels:
+            frame[:] = level  # the same array each time: the writer keeps a copy
+            writer.write(frame)
+    with pytest.raises(ValueError, match="write after close"):
+        writer.write(frame)  # would wait for ever on a queue nobody takes from
+    means = _frames(tmp_path / "grey.mp4").mean(axis=(1, 2, 3))
+    np.testing.assert_allclose(means, levels, atol=2)
+
+
+def test_an_encoder_failure_reaches_the_caller_and_leaves_no_file(tmp_path: Path) -> None:
+    from twin import render
+
+    path = tmp_path / "v.mp4"
+    frame = np.zeros((48, 64, 3), np.uint8)
+    with pytest.raises(OSError):
+        with render.VideoWriter(path, 64, 48, 10.0) as writer:
+            writer.write(frame)
+            writer._gen.gi_frame.f_locals["p"].kill()  # imageio-ffmpeg's ffmpeg process dies
+            for _ in range(500):  # the writer thread meets the broken pipe; a later write raises
+                writer.write(frame)
+                time.sleep(0.01)
+    assert not path.exists() and not list(tmp_path.iterdir())  # neither the video nor its temporary file
+    # the same failure after the last frame is raised by close()
+    writer = render.VideoWriter(path, 64, 48, 10.0)
+    writer.write(frame)
+    writer._gen.gi_frame.f_locals["p"].kill()
+    writer.write(frame)
+    with pytest.raises((OSError, RuntimeError)):
+        writer.close()
+    assert not list(tmp_path.iterdir())
+
+
+def test_render_of_an_unreadable_log_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # the log is read beside the GL probe (a thread): its errors still come out as before
+    bad = tmp_path / "run.mcap"
+    bad.write_bytes(b"not an mcap file")
+    assert cli.main(["render", str(bad), "-o", str(tmp_path / "v.mp4"), "--no-progress"]) == 2
+    assert f"error: {bad}: cannot be re-rendered" in capsys.readouterr().err
+    assert not (tmp_path / "v.mp4").exists()
+
+
 # ---- the CLI, backends, errors, interrupts (child processes) ------------------------------------
 
 

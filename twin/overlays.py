@@ -1,9 +1,10 @@
 """Video overlays: visual-only geometry appended to a renderer's scene, and a text caption in the pixels.
 
 The geometry is added to `mujoco.Renderer.scene` after `update_scene` and before `render`
-(`mjv_initGeom` / `mjv_connector`), never to the model, so it cannot touch the simulation and is
-rebuilt for every frame. It plays the role of geom group 4 (`names.GROUP_OVERLAY`): the renderer
-draws it only while that group is enabled in its `MjvOption`.
+(`mjv_initGeom` / `mjv_connector`), never to the model, so it cannot touch the simulation;
+`update_scene` rewrites only the model's geoms, so the renderer (`twin.render.SceneRenderer`) keeps
+what has not changed since the last frame and rewrites the rest. It plays the role of geom group 4
+(`names.GROUP_OVERLAY`): the renderer draws it only while that group is enabled in its `MjvOption`.
 
 The caption is drawn with Pillow (already installed as a dependency of imageio) into the top of
 the frame, over a darkened band so it stays readable on any background.

@@ -4,9 +4,11 @@ Pipeline, the same for both sources:
 
     control-step Snapshot (world-frame poses, plan, predictions, scan hits; nothing else)
       -> Video: frames at the video rate, poses interpolated between control steps
-      -> SceneRenderer: a private MjData posed from the snapshot, mujoco.Renderer offscreen,
-         overlays (twin.overlays) added to its scene, caption drawn into the pixels
-      -> VideoWriter: H.264 yuv420p MP4 through imageio-ffmpeg, temporary name, renamed when complete
+      -> SceneRenderer: a private MjData posed from the snapshot, mujoco.Renderer offscreen (once
+         a frame), overlays (twin.overlays) in its scene past the model's geoms (rewritten only
+         where they changed since the last frame), caption drawn into the pixels
+      -> VideoWriter: H.264 yuv420p MP4 through imageio-ffmpeg, fed from a thread of its own,
+         temporary name, renamed when complete
 
 Rendering is an observer: it reads the episode's state and writes only into its own model copy
 and MjData, so an episode ends in the same physics state with and without a video.
@@ -27,6 +29,8 @@ from __future__ import annotations
 import colorsys
 import copy
 import math
+import queue
+import threading
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -66,6 +70,7 @@ MAX_POINTS_PER_PATH = 13  # points per drawn plan and prediction
 MAX_TRAIL_POINTS = 400
 MAX_SCAN_POINTS = 400  # lidar returns drawn, evenly thinned (an 800-beam scan rarely has more)
 EPS_S = 1e-9
+QUEUE_FRAMES = 4  # frames rendered ahead of ffmpeg at most (0.9 MB each at 640x480)
 
 
 @dataclass(frozen=True)
@@ -367,6 +372,7 @@ class SceneRenderer:
         self.rig = CameraRig(options.camera, scenario, float(model.vis.global_.fovy), options.width / options.height)
         self._caption = overlays.Caption(options.height) if options.overlays else None
         self._line_scale = options.height / 480
+        self._drawn: _Drawn | None = None
 
     def close(self) -> None:
         self.renderer.close()
@@ -403,15 +409,42 @@ class SceneRenderer:
         return frame
 
     def _draw_overlays(self, snap: Snapshot, trail_xy: np.ndarray) -> None:
-        o = overlays.SceneOverlay(self.renderer.scene, self._line_scale)
-        sc = self.scenario
-        o.goal(np.array([sc.goal.x, sc.goal.y]), sc.goal.tolerance_m)
-        if len(trail_xy) > 1:
-            o.polyline(
-                overlays.lift(overlays.decimate(trail_xy, MAX_TRAIL_POINTS), overlays.TRAIL_Z_M),
-                overlays.TRAIL_RGBA,
-                3.0,
-            )
+        """The overlays after the model's geoms, in the order goal, trail, samples, predictions, plan, scan.
+
+        `update_scene` rewrites only the model's geoms, so what the previous frame left past them is
+        still there: the goal stays, the trail is rewritten from its first moved point (the last
+        one, between control steps), and the rest, held from one control step to the next, stays
+        while it comes from the same arrays. The geoms end up as a rebuild would write them (a test
+        compares the pixels).
+        """
+        scn = self.renderer.scene
+        o = overlays.SceneOverlay(scn, self._line_scale)
+        drawn, start = self._drawn, scn.ngeom
+        trail = overlays.lift(overlays.decimate(trail_xy, MAX_TRAIL_POINTS), overlays.TRAIL_Z_M)
+        if drawn is None or drawn.start != start:
+            sc = self.scenario
+            o.goal(np.array([sc.goal.x, sc.goal.y]), sc.goal.tolerance_m)
+            trail_start, same = scn.ngeom, 0
+        else:
+            trail_start, same = drawn.trail_start, _same_rows(drawn.trail, trail)
+        kept = max(same - 1, 0)  # segment i joins points i and i + 1
+        scn.ngeom = trail_start + kept
+        o.polyline(trail[kept:], overlays.TRAIL_RGBA, 3.0)
+        held = (snap.samples_world, snap.predictions_world, snap.plan_world, snap.scan_hits_world)
+        trail_end = scn.ngeom
+        if (
+            drawn is not None
+            and (drawn.start, drawn.trail_end) == (start, trail_end)
+            and all(a is b for a, b in zip(drawn.held, held))
+        ):
+            scn.ngeom = drawn.end
+        else:
+            self._draw_held(o, snap)
+        # geoms dropped at maxgeom (the budget rules it out) would leave holes: rebuild next time
+        self._drawn = None if o.dropped else _Drawn(start, trail, trail_start, trail_end, held, scn.ngeom)
+
+    def _draw_held(self, o: overlays.SceneOverlay, snap: Snapshot) -> None:
+        """What the planner and the scan of the last control step contribute (held until the next)."""
         if snap.samples_world is not None and len(snap.samples_world):
             for path in _chosen_samples(snap.samples_world):
                 o.polyline(
@@ -435,6 +468,25 @@ class SceneRenderer:
         if snap.scan_hits_world is not None and len(snap.scan_hits_world):
             hits = overlays.decimate(snap.scan_hits_world, MAX_SCAN_POINTS)
             o.cubes(overlays.lift(hits, self._lidar_z), overlays.SCAN_RGBA, 0.025)
+
+
+@dataclass(frozen=True)
+class _Drawn:
+    """The overlay geoms a frame left past the model's in the renderer's scene (SceneRenderer._draw_overlays)."""
+
+    start: int  # the model's geoms: the overlays begin here
+    trail: np.ndarray  # (N, 3) the trail's points as drawn
+    trail_start: int  # the goal's geoms end and the trail's begin here
+    trail_end: int
+    held: tuple  # the snapshot's arrays the rest was drawn from, referenced so that `is` stays sound
+    end: int
+
+
+def _same_rows(a: np.ndarray, b: np.ndarray) -> int:
+    """How many leading rows of a and b are equal."""
+    n = min(len(a), len(b))
+    differ = np.flatnonzero((a[:n] != b[:n]).any(axis=1))
+    return int(differ[0]) if len(differ) else n
 
 
 def _chosen_samples(samples: np.ndarray) -> np.ndarray:
@@ -467,7 +519,7 @@ class Video:
         self.frames = 0  # frames written so far; frame k shows t = k / fps
         self._first: Snapshot | None = None
         self._last: Snapshot | None = None
-        self._trail: list[np.ndarray] = []
+        self._trail = np.empty((0, 2))  # (N, 2) the robot's positions at the control steps so far
         self._stats = _Stats()
         self._goal = np.array([renderer.scenario.goal.x, renderer.scenario.goal.y])
 
@@ -488,7 +540,7 @@ class Video:
         if self._first is None:
             self._first = snap
         self._update_stats(snap)
-        self._trail.append(snap.base_pos[:2].copy())
+        self._trail = np.concatenate([self._trail, snap.base_pos[None, :2]])
         self._last = snap
 
     def still(self, snap: Snapshot | None = None) -> np.ndarray:
@@ -498,8 +550,7 @@ class Video:
         if snap is None:
             raise ValueError("no control step to render")
         first = self._first if self._first is not None else snap
-        trail = np.array(self._trail + [snap.base_pos[:2]])
-        return self.renderer.render(snap, first, trail, self._caption(snap, snap.t_s))
+        return self.renderer.render(snap, first, self._trail_to(snap), self._caption(snap, snap.t_s))
 
     def finish(self) -> int:
         """Render the frame at the last control step if it lies on the frame grid; returns the frame count."""
@@ -510,13 +561,16 @@ class Video:
 
     def _emit(self, snap: Snapshot) -> None:
         assert self._first is not None
-        trail = np.array(self._trail + [snap.base_pos[:2]])
         t = self.frames / self.fps
         frame = self.renderer.render(
-            replace(snap, t_s=t) if snap.t_s != t else snap, self._first, trail, self._caption(snap, t)
+            replace(snap, t_s=t) if snap.t_s != t else snap, self._first, self._trail_to(snap), self._caption(snap, t)
         )
         self.writer.write(frame)
         self.frames += 1
+
+    def _trail_to(self, snap: Snapshot) -> np.ndarray:
+        """(N + 1, 2) the control steps' positions and the frame's own."""
+        return np.concatenate([self._trail, snap.base_pos[None, :2]])
 
     def _update_stats(self, snap: Snapshot) -> None:
         s, xy = self._stats, snap.base_pos[:2]
@@ -555,12 +609,18 @@ class VideoWriter:
 
     - Sizes must be even and are passed with macro_block_size=1, so ffmpeg never rescales frames
       (imageio-ffmpeg's default rescales them to multiples of 16, with only a log warning).
+    - Frames go to ffmpeg from a thread of the writer's own, through a queue of QUEUE_FRAMES: the
+      pipe write waits for ffmpeg without the GIL, so it overlaps rendering the next frame. An
+      error there (ffmpeg gone) is raised by the next `write` or by `close`, and the file discarded.
     - ffmpeg runs in its own process group (imageio-ffmpeg does that), so Ctrl-C in a terminal
-      reaches only Python; SIGINT/SIGTERM are held back while a frame is handed to ffmpeg, because
-      an interrupt inside imageio-ffmpeg's generator kills ffmpeg and leaves an MP4 without its index.
-    - `close()` lets ffmpeg finish the file, checks that it is a complete MP4 and renames it. Used as
-      a context manager, an interrupt (KeyboardInterrupt, SystemExit, twin.interrupts.Interrupted)
-      also closes the file cleanly (a shorter, playable video); any other error discards it.
+      reaches only Python, and Python's signal handlers run in the main thread only: an interrupt
+      never stops imageio-ffmpeg's generator halfway through a frame (which kills ffmpeg and leaves
+      an MP4 without its index). The main thread drives the generator only while the writer thread
+      is stopped, with SIGINT/SIGTERM held back.
+    - `close()` hands over every frame written, lets ffmpeg finish the file, checks that it is a
+      complete MP4 and renames it. Used as a context manager, an interrupt (KeyboardInterrupt,
+      SystemExit, twin.interrupts.Interrupted) also closes the file cleanly (a shorter, playable
+      video); any other error discards it.
     Temporary names are twin.outputs': `.<name>.<pid>.tmp` next to the final file; a killed run's
     leftover is removed by the next writer of the same file.
     """
@@ -596,15 +656,38 @@ class VideoWriter:
         except BaseException:
             self.tmp_path.unlink(missing_ok=True)
             raise
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(QUEUE_FRAMES)
+        self._error: BaseException | None = None  # what stopped the writer thread's pipe
+        self._dropping = False  # abort(): the writer thread drops what is still queued
+        self._thread = threading.Thread(target=self._pipe, name=f"ffmpeg {self.path.name}", daemon=True)
+        self._thread.start()
         self._open = True
 
     def write(self, frame: np.ndarray) -> None:
-        """Append one frame (H, W, 3) uint8 RGB."""
+        """Append one frame (H, W, 3) uint8 RGB (copied: the caller may reuse its array)."""
         if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
             raise ValueError(f"frame must be ({self.height}, {self.width}, 3) uint8, got {frame.shape} {frame.dtype}")
-        with interrupts.deferred():
-            self._gen.send(np.ascontiguousarray(frame))
+        if not self._open:
+            raise ValueError(f"{self.path}: write after close or abort")  # nobody would take the frame
+        if self._error is not None:
+            raise self._error
+        self._queue.put(np.array(frame, order="C"))
         self.frames += 1
+
+    def _pipe(self) -> None:
+        # the writer thread: queued frames into ffmpeg until None; after an error or an abort the
+        # rest is taken and dropped, so that a put in the main thread never waits for ever
+        while (frame := self._queue.get()) is not None:
+            if self._error is None and not self._dropping:
+                try:
+                    self._gen.send(frame)
+                except BaseException as e:  # imageio-ffmpeg's OSError with ffmpeg's own message, among them
+                    self._error = e
+
+    def _stop_thread(self) -> None:
+        """Wait until the writer thread has taken every queued frame and ended."""
+        self._queue.put(None)
+        self._thread.join()
 
     def close(self) -> Path:
         """Finish the file (waits for ffmpeg), check it, and move it to its final name.
@@ -616,6 +699,9 @@ class VideoWriter:
         self._open = False
         with interrupts.deferred():
             try:
+                self._stop_thread()
+                if self._error is not None:
+                    raise self._error
                 self._gen.close()  # GeneratorExit inside imageio-ffmpeg: close stdin, wait for ffmpeg
                 if self.frames == 0 or not mp4_complete(self.tmp_path):
                     raise RuntimeError(f"ffmpeg did not finish {self.path} (no frames, or it was killed)")
@@ -629,7 +715,9 @@ class VideoWriter:
         if not self._open:
             return
         self._open = False
+        self._dropping = True
         try:
+            self._stop_thread()
             self._gen.throw(_Abort())  # imageio-ffmpeg kills ffmpeg on a BaseException
         except _Abort:
             pass
