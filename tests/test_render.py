@@ -364,6 +364,8 @@ def test_log_rerenders_like_the_live_video(tmp_path: Path, recorded_run) -> None
 def test_overlays_kept_between_frames_draw_what_a_rebuild_draws(tmp_path: Path, gl_ready: None) -> None:
     # the renderer leaves the overlay geoms in its scene from frame to frame and rewrites only what
     # moved; a renderer that forgets them before every frame rebuilds them all, as it did before
+    import mujoco
+
     from twin import render
 
     ep = _episode(
@@ -406,6 +408,22 @@ def test_overlays_kept_between_frames_draw_what_a_rebuild_draws(tmp_path: Path, 
     kept, rebuilt = videos
     assert len(kept) == 38 and snaps[-1].samples_world is not None and snaps[-1].scan_hits_world is not None
     assert np.array_equal(kept, rebuilt)
+
+    # something else writing the scene past the model's geoms (here a bare update_scene with the robot's
+    # collision group shown: more model geoms) overwrites the goal: the next frame draws everything again
+    scene = render.SceneRenderer(ep.world, ep.scenario, opts, ep.people_ids)
+    fresh = Rebuilding(ep.world, ep.scenario, opts, ep.people_ids)
+    try:
+        last, trail = snaps[-1], np.array([s.base_pos[:2] for s in snaps])
+        scene.render(last, snaps[0], trail, [])
+        option = mujoco.MjvOption()
+        option.geomgroup[:] = 1
+        scene.renderer.update_scene(scene.data, scene.rig.place(last, snaps[0]), option)
+        assert scene.renderer.scene.ngeom > scene._drawn.start  # the goal's slot was written over
+        assert np.array_equal(scene.render(last, snaps[0], trail, []), fresh.render(last, snaps[0], trail, []))
+    finally:
+        scene.close()
+        fresh.close()
 
 
 def test_the_writer_thread_keeps_every_frame_in_order(tmp_path: Path) -> None:

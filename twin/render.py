@@ -123,6 +123,8 @@ class Snapshot:
     """What one control step contributes to the video, all in the world frame (m, rad).
 
     People are in the renderer's body order (P); the other arrays come from PlanInfo and the scan.
+    Its arrays are never changed in place once made (`Snapshots` copies what it takes): the renderer
+    keeps what it drew from them while the same arrays come back (SceneRenderer._draw_overlays).
     """
 
     t_s: float
@@ -403,6 +405,8 @@ class SceneRenderer:
         self.renderer.update_scene(self.data, self.rig.place(snap, first), self.option)
         if self.option.geomgroup[names.GROUP_OVERLAY]:
             self._draw_overlays(snap, trail_xy)
+        else:
+            self._drawn = None  # the model's geoms may now reach past where the overlays began
         frame = self.renderer.render()
         if self._caption is not None:
             self._caption.draw(frame, caption)
@@ -415,13 +419,15 @@ class SceneRenderer:
         still there: the goal stays, the trail is rewritten from its first moved point (the last
         one, between control steps), and the rest, held from one control step to the next, stays
         while it comes from the same arrays. The geoms end up as a rebuild would write them (a test
-        compares the pixels).
+        compares the pixels). The scene is the renderer's own: should anything else write past the
+        model's geoms (a frame with more model geoms, another `update_scene`), the goal's first geom
+        is no longer the one drawn, and everything is drawn again.
         """
         scn = self.renderer.scene
         o = overlays.SceneOverlay(scn, self._line_scale)
         drawn, start = self._drawn, scn.ngeom
         trail = overlays.lift(overlays.decimate(trail_xy, MAX_TRAIL_POINTS), overlays.TRAIL_Z_M)
-        if drawn is None or drawn.start != start:
+        if drawn is None or drawn.start != start or _geom_key(scn.geoms[start]) != drawn.goal_key:
             sc = self.scenario
             o.goal(np.array([sc.goal.x, sc.goal.y]), sc.goal.tolerance_m)
             trail_start, same = scn.ngeom, 0
@@ -441,7 +447,8 @@ class SceneRenderer:
         else:
             self._draw_held(o, snap)
         # geoms dropped at maxgeom (the budget rules it out) would leave holes: rebuild next time
-        self._drawn = None if o.dropped else _Drawn(start, trail, trail_start, trail_end, held, scn.ngeom)
+        key = _geom_key(scn.geoms[start])
+        self._drawn = None if o.dropped else _Drawn(start, key, trail, trail_start, trail_end, held, scn.ngeom)
 
     def _draw_held(self, o: overlays.SceneOverlay, snap: Snapshot) -> None:
         """What the planner and the scan of the last control step contribute (held until the next)."""
@@ -475,11 +482,17 @@ class _Drawn:
     """The overlay geoms a frame left past the model's in the renderer's scene (SceneRenderer._draw_overlays)."""
 
     start: int  # the model's geoms: the overlays begin here
+    goal_key: tuple  # what identifies the goal's first geom, at `start` (_geom_key)
     trail: np.ndarray  # (N, 3) the trail's points as drawn
     trail_start: int  # the goal's geoms end and the trail's begin here
     trail_end: int
     held: tuple  # the snapshot's arrays the rest was drawn from, referenced so that `is` stays sound
     end: int
+
+
+def _geom_key(geom: mujoco.MjvGeom) -> tuple:
+    """A scene geom's type, pose, size and colour: enough to tell whether it was written over."""
+    return (int(geom.type), *geom.pos.tolist(), *geom.size.tolist(), *geom.rgba.tolist(), *geom.mat.ravel().tolist())
 
 
 def _same_rows(a: np.ndarray, b: np.ndarray) -> int:
@@ -611,7 +624,7 @@ class VideoWriter:
       (imageio-ffmpeg's default rescales them to multiples of 16, with only a log warning).
     - Frames go to ffmpeg from a thread of the writer's own, through a queue of QUEUE_FRAMES: the
       pipe write waits for ffmpeg without the GIL, so it overlaps rendering the next frame. An
-      error there (ffmpeg gone) is raised by the next `write` or by `close`, and the file discarded.
+      error there (ffmpeg gone) is raised by a later `write` or by `close`, and the file discarded.
     - ffmpeg runs in its own process group (imageio-ffmpeg does that), so Ctrl-C in a terminal
       reaches only Python, and Python's signal handlers run in the main thread only: an interrupt
       never stops imageio-ffmpeg's generator halfway through a frame (which kills ffmpeg and leaves
@@ -637,6 +650,7 @@ class VideoWriter:
         outputs.clean_stale_temps(self.path)  # what killed runs left (their pid is gone)
         self.tmp_path = outputs.temp_path(self.path)
         self.frames = 0
+        self._gen = None
         try:
             self._gen = imageio_ffmpeg.write_frames(
                 str(self.tmp_path),
@@ -653,14 +667,15 @@ class VideoWriter:
             )
             with interrupts.deferred():
                 self._gen.send(None)  # starts ffmpeg
+                self._queue: queue.Queue[np.ndarray | None] = queue.Queue(QUEUE_FRAMES)
+                self._error: BaseException | None = None  # what stopped the writer thread's pipe
+                self._dropping = False  # abort(): the writer thread drops what is still queued
+                self._thread = threading.Thread(target=self._pipe, name=f"ffmpeg {self.path.name}", daemon=True)
+                self._thread.start()
         except BaseException:
+            self._kill()  # before the unlink: ffmpeg creates its output lazily, and would again
             self.tmp_path.unlink(missing_ok=True)
             raise
-        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(QUEUE_FRAMES)
-        self._error: BaseException | None = None  # what stopped the writer thread's pipe
-        self._dropping = False  # abort(): the writer thread drops what is still queued
-        self._thread = threading.Thread(target=self._pipe, name=f"ffmpeg {self.path.name}", daemon=True)
-        self._thread.start()
         self._open = True
 
     def write(self, frame: np.ndarray) -> None:
@@ -716,13 +731,22 @@ class VideoWriter:
             return
         self._open = False
         self._dropping = True
-        try:
-            self._stop_thread()
-            self._gen.throw(_Abort())  # imageio-ffmpeg kills ffmpeg on a BaseException
-        except _Abort:
-            pass
-        finally:
-            self.tmp_path.unlink(missing_ok=True)
+        # the writer thread finishes the frame it is piping (the generator runs in one thread at a
+        # time), then ffmpeg is killed; an interrupt meanwhile would leave it running
+        with interrupts.deferred(discard=True):
+            try:
+                self._stop_thread()
+                self._kill()
+            finally:
+                self.tmp_path.unlink(missing_ok=True)
+
+    def _kill(self) -> None:
+        """Stop ffmpeg at once, if it was started (imageio-ffmpeg kills it on a BaseException)."""
+        if self._gen is not None:
+            try:
+                self._gen.throw(_Abort())
+            except (_Abort, StopIteration):
+                pass
 
     def __enter__(self) -> VideoWriter:
         return self
