@@ -35,6 +35,7 @@ from typing import Any
 
 import torch
 
+from planner.collision_kernel import collision_cost
 from planner.costmap import LocalCostmap
 from planner.predict import Prediction, Predictor
 from planner.settings import CollisionParams, CriticParams, critic_params
@@ -94,7 +95,9 @@ class CollisionCritic(Critic):
 
     E.g. beta 35, gamma 0.2: 0.5 at d = 0.2 m, 0.029 at 0.3 m, 0.00091 at 0.4 m. With `continuous`,
     d is the minimum over tau in [0, 1] of |(r0 - p0) + tau ((r1 - r0) - (p1 - p0))|: robot r and
-    person p both moving linearly from the step's start (0) to its end (1).
+    person p both moving linearly from the step's start (0) to its end (1); without, d at the step's
+    end. Computed by `planner.collision_kernel` (compiled; tests hold it to this definition written
+    in eager PyTorch).
     """
 
     name = "collision"
@@ -103,41 +106,13 @@ class CollisionCritic(Critic):
         super().__init__(params)
         self.beta = float(params.beta_per_m)
         self.gamma = float(params.gamma_m)
-        self._distance = self._closest if params.continuous else self._at_end
-
-    @staticmethod
-    def _at_end(ctx: CriticContext) -> torch.Tensor:
-        # x and y separately and in place: cheaper than a norm over a trailing axis of 2
-        dx = ctx.states[..., 0].unsqueeze(2) - ctx.people[..., 0]  # (K, T, H)
-        dy = ctx.states[..., 1].unsqueeze(2) - ctx.people[..., 1]
-        return dx.mul_(dx).addcmul_(dy, dy).sqrt_()
-
-    @staticmethod
-    def _closest(ctx: CriticContext) -> torch.Tensor:
-        k, t_len = ctx.states.shape[:2]
-        rx1, ry1 = ctx.states[..., 0], ctx.states[..., 1]  # (K, T)
-        rx0 = torch.cat([ctx.start[0].expand(k, 1), rx1[:, :-1]], dim=1)
-        ry0 = torch.cat([ctx.start[1].expand(k, 1), ry1[:, :-1]], dim=1)
-        px1, py1 = ctx.people[..., 0], ctx.people[..., 1]  # (K', T, H)
-        kp, _, h = px1.shape
-        px0 = torch.cat([ctx.people_now[:, 0].expand(kp, 1, h), px1[:, :-1]], dim=1)
-        py0 = torch.cat([ctx.people_now[:, 1].expand(kp, 1, h), py1[:, :-1]], dim=1)
-        # relative position at the step start and relative displacement over the step, (K, T, H)
-        ox = rx0.unsqueeze(2) - px0
-        oy = ry0.unsqueeze(2) - py0
-        mx = (rx1 - rx0).unsqueeze(2) - (px1 - px0)
-        my = (ry1 - ry0).unsqueeze(2) - (py1 - py0)
-        tau = ((ox * mx).addcmul_(oy, my).neg_() / (mx * mx).addcmul_(my, my).add_(1e-12)).clamp_(0.0, 1.0)
-        cx = ox.addcmul_(mx, tau)
-        cy = oy.addcmul_(my, tau)
-        return cx.mul_(cx).addcmul_(cy, cy).sqrt_()
+        self.continuous = bool(params.continuous)
 
     def raw(self, ctx: CriticContext) -> torch.Tensor:
         k = ctx.states.shape[0]
         if ctx.people.shape[2] == 0:
             return torch.zeros(k, dtype=ctx.states.dtype)
-        d = self._distance(ctx)  # (K, T, H)
-        return torch.sigmoid_(d.mul_(-self.beta).add_(self.gamma * self.beta)).sum(dim=(1, 2))
+        return collision_cost(ctx.states, ctx.start, ctx.people, ctx.people_now, self.beta, self.gamma, self.continuous)
 
 
 class GoalCritic(Critic):

@@ -93,6 +93,55 @@ def test_collision_gamma_and_beta():
     assert float(critic(ctx)[0]) == pytest.approx(1.0, rel=1e-5)  # 2 * sig(0)
 
 
+def _eager_collision(ctx, beta: float, gamma: float, continuous: bool) -> torch.Tensor:
+    """CollisionCritic's definition in eager PyTorch, written out plainly (float32 throughout)."""
+    k = ctx.states.shape[0]
+    r1 = ctx.states[..., :2].unsqueeze(2)  # (K, T, 1, 2)
+    r0 = torch.cat([ctx.start[:2].expand(k, 1, 2), ctx.states[:, :-1, :2]], dim=1).unsqueeze(2)
+    p1 = ctx.people  # (K', T, H, 2)
+    p0 = torch.cat([ctx.people_now.expand(p1.shape[0], 1, *ctx.people_now.shape), p1[:, :-1]], dim=1)
+    if continuous:
+        o, m = r0 - p0, (r1 - r0) - (p1 - p0)
+        tau = (-(o * m).sum(-1) / ((m * m).sum(-1) + 1e-12)).clamp(0.0, 1.0)
+        d = torch.linalg.vector_norm(o + m * tau.unsqueeze(-1), dim=-1)
+    else:
+        d = torch.linalg.vector_norm(r1 - p1, dim=-1)
+    return torch.sigmoid(beta * (gamma - d)).sum(dim=(1, 2))
+
+
+@pytest.mark.parametrize("continuous", [True, False])
+@pytest.mark.parametrize(("plans", "shared", "people"), [(800, True, 20), (800, False, 6), (3, True, 1), (5, False, 2)])
+def test_the_compiled_collision_cost_is_the_eager_definition(continuous, plans, shared, people):
+    # fuzzed plans and people around the robot (distances 0-4 m, some within gamma), a forecast shared
+    # by every plan (constant velocity) or one per plan (NAR): equal to float32 rounding
+    g = torch.Generator().manual_seed(plans + people)
+    t_len = 12
+    states = torch.cat([torch.randn(plans, t_len, 2, generator=g), torch.zeros(plans, t_len, 1)], dim=-1)
+    ppl = torch.randn(1 if shared else plans, t_len, people, 2, generator=g)
+    now = torch.randn(people, 2, generator=g)
+    ctx = CriticContext(
+        actions=None,
+        start=torch.tensor([0.1, -0.2, 0.0]),
+        states=states,
+        points=None,
+        people_now=now,
+        people=ppl,
+        goal=None,
+        costmap=None,
+        prediction=None,
+        substeps=1,
+    )
+    for beta, gamma in ((35.0, 0.2), (10.0, 0.5)):
+        critic = CollisionCritic(CollisionParams(beta_per_m=beta, gamma_m=gamma, continuous=continuous))
+        ours = critic.raw(ctx)
+        assert ours.dtype == torch.float32 and ours.shape == (plans,)
+        eager = _eager_collision(ctx, beta, gamma, continuous)
+        np.testing.assert_allclose(ours.numpy(), eager.numpy(), rtol=1e-5, atol=1e-6)
+    if shared:  # the same forecast given once per plan gives the same cost, bit for bit
+        per_plan = CriticContext(**{**ctx.__dict__, "people": ppl.expand(plans, -1, -1, -1).contiguous()})
+        assert torch.equal(critic.raw(per_plan), critic.raw(ctx))
+
+
 def test_map_critic_averages_its_substeps():
     # an obstacle point at (1, 0); two points per step: one lethal (1000), one free (0) -> 500
     costmap = CostmapBuilder(CostmapParams(), 0.178, 1.0).build(np.zeros(2), np.array([[1.02, 0.02]]), None)
