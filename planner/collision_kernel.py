@@ -9,7 +9,10 @@ response gives), both with now's row first.
 The arithmetic is the critic's definition (`CollisionCritic`), in float32 in program order with FMA
 contraction and nar_kernel's sigmoid (Cephes' expf, about 1 ulp), as the NAR rollout has it: the
 cost differs from the eager expression by rounding only (tests/planner/test_critics.py holds the two
-together), and the vector width does not enter it. The sum runs per plan over steps, then people.
+together), and the vector width does not enter it. The sum runs per plan in (step, person) order.
+Inputs are converted to float32 and nothing is differentiable (the planners sample, they take no
+gradients). The kernel inlines nar_kernel's `sigmoid`, which numba's cache does not track: a test
+compares the cached kernel with a fresh compile.
 """
 
 from __future__ import annotations
@@ -18,13 +21,13 @@ import numba
 import numpy as np
 import torch
 
-from planner.models.nar_kernel import _JIT, _SCALAR, _sigmoid
+from planner.models.nar_kernel import JIT, SCALAR, sigmoid
 
 _F = np.float32
 _ZERO, _ONE, _TINY = _F(0.0), _F(1.0), _F(1e-12)
 
 
-@numba.njit(**_SCALAR)
+@numba.njit(**SCALAR)
 def _term(r0x, r0y, rx, ry, q0x, q0y, qx, qy, beta, gamma_beta, continuous):  # pragma: no cover - compiled
     """sig(gamma beta - beta d) for one plan, step and person: robot r0 -> r, person q0 -> q."""
     if continuous:  # the closest approach while both move linearly through the step
@@ -34,10 +37,10 @@ def _term(r0x, r0y, rx, ry, q0x, q0y, qx, qy, beta, gamma_beta, continuous):  # 
         cx, cy = ox + mx * tau, oy + my * tau
     else:  # at the step's end
         cx, cy = rx - qx, ry - qy
-    return _sigmoid(gamma_beta - beta * np.sqrt(cx * cx + cy * cy))
+    return sigmoid(gamma_beta - beta * np.sqrt(cx * cx + cy * cy))
 
 
-@numba.njit(**_JIT)
+@numba.njit(**JIT)
 def _cost(rx, ry, px, py, beta, gamma_beta, continuous, out):  # pragma: no cover - compiled
     """out[k] = sum over t, h of `_term`; rx, ry (T+1, K) and px, py (T+1, H, K') start with now's row.
     The branches sit outside the loops over the plans, whose bodies are then straight-line code."""
@@ -82,12 +85,18 @@ def collision_cost(
     p = people.detach().numpy()
     k, t_len = s.shape[:2]
     kp, _, h, _ = p.shape
+    now = people_now.detach().numpy()
+    # the kernel reads without bounds checks: shapes that do not fit are refused here
+    if kp not in (1, k) or p.shape[1] != t_len or now.shape != (h, 2):
+        raise ValueError(
+            f"collision_cost: people {tuple(p.shape)} and people_now {now.shape} do not fit {k} plans of {t_len} "
+            "steps: people must be (1 or K, T, H, 2) and people_now (H, 2)"
+        )
     # now's row first, so that a step's start and end are rows t-1 and t of one array
     rx, ry = np.empty((2, t_len + 1, k), _F)
     rx[0], ry[0] = (float(v) for v in start[:2].tolist())
     rx[1:], ry[1:] = s[:, :, 0].T, s[:, :, 1].T
     px, py = np.empty((2, t_len + 1, h, kp), _F)
-    now = people_now.detach().numpy()
     px[0], py[0] = now[:, 0, None], now[:, 1, None]
     px[1:], py[1:] = p[..., 0].transpose(1, 2, 0), p[..., 1].transpose(1, 2, 0)
     out = np.empty(k, _F)

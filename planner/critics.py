@@ -35,7 +35,6 @@ from typing import Any
 
 import torch
 
-from planner.collision_kernel import collision_cost
 from planner.costmap import LocalCostmap
 from planner.predict import Prediction, Predictor
 from planner.settings import CollisionParams, CriticParams, critic_params
@@ -107,12 +106,17 @@ class CollisionCritic(Critic):
         self.beta = float(params.beta_per_m)
         self.gamma = float(params.gamma_m)
         self.continuous = bool(params.continuous)
+        # imported here, not with this module: planners that only share planner.sampling (GCBC, the RL
+        # policies, DWA over predictions) never score collisions and need not load numba
+        from planner.collision_kernel import collision_cost
+
+        self._cost = collision_cost
 
     def raw(self, ctx: CriticContext) -> torch.Tensor:
         k = ctx.states.shape[0]
         if ctx.people.shape[2] == 0:
             return torch.zeros(k, dtype=ctx.states.dtype)
-        return collision_cost(ctx.states, ctx.start, ctx.people, ctx.people_now, self.beta, self.gamma, self.continuous)
+        return self._cost(ctx.states, ctx.start, ctx.people, ctx.people_now, self.beta, self.gamma, self.continuous)
 
 
 class GoalCritic(Critic):

@@ -23,7 +23,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PLANNER = ROOT / "planner"
 FORBIDDEN = frozenset({"mujoco", "dm_control", "twin", "mcap", "mcap_ros2", "imageio"})
-# numba and its llvmlite: the compiler of the NAR rollout (planner/models/nar_kernel.py), no simulator
+# numba and its llvmlite: the compiler of the NAR rollout and of phi2 (planner/models/nar_kernel.py,
+# planner/collision_kernel.py), no simulator
 ALLOWED_THIRD_PARTY = frozenset({"numpy", "torch", "numba", "llvmlite", "planner"})
 
 

@@ -18,6 +18,10 @@ block and every innermost loop over the lanes, which LLVM vectorises.
   differently (the regression fingerprint holds the FP flags and numba's version).
 - The plans are padded to whole chunks; the padding computes from zeros and is cut off.
 
+`JIT`, `SCALAR` and `sigmoid` are shared with `planner.collision_kernel`, whose cached kernel inlines
+them: numba's cache does not see an edit here from there, so tests/planner/test_critics.py compares
+that cached kernel with a fresh compile.
+
 `NAR.step` stays the definition of the policy: tests/planner/test_nar_rollout.py holds this kernel
 to the step-by-step loop over `NAR.step`, in float64, over fuzzed scenes. A kernel compiles once per
 machine and widths (about 3 s) and is cached beside this file (numba's `cache=True`;
@@ -51,9 +55,9 @@ _L2, _L1, _L0 = _F(2.0000714765e-1), _F(-2.4999993993e-1), _F(3.3333331174e-1)
 _SOFTPLUS_LINEAR = _F(20.0)  # torch's softplus threshold: above it, softplus(x) = x
 _I127, _I126, _MANTISSA, _HALF_BITS = np.int32(127), np.int32(126), np.int32(-0x7F800001), np.int32(0x3F000000)
 
-_JIT = {"cache": True, "error_model": "numpy", "fastmath": {"contract"}, "nogil": True}
+JIT = {"cache": True, "error_model": "numpy", "fastmath": {"contract"}, "nogil": True}
 # the scalar functions are inlined into the rollout's lane loops, which LLVM then vectorises
-_SCALAR = dict(_JIT, inline="always")
+SCALAR = dict(JIT, inline="always")
 
 
 @intrinsic
@@ -76,7 +80,7 @@ def _as_int(typingctx, value):  # noqa: ARG001
     return types.int32(types.float32), codegen
 
 
-@numba.njit(**_SCALAR)
+@numba.njit(**SCALAR)
 def _exp(x: float) -> float:
     v = min(max(x, _EXP_LO), _EXP_HI)
     n = np.floor(v * _LOG2E + _HALF)
@@ -85,7 +89,7 @@ def _exp(x: float) -> float:
     return (p * v * v + v + _ONE) * _as_float((np.int32(n) + _I127) << 23)  # times 2^n
 
 
-@numba.njit(**_SCALAR)
+@numba.njit(**SCALAR)
 def _log(x: float) -> float:
     """log(x) for a positive normal number."""
     bits = _as_int(x)
@@ -99,17 +103,17 @@ def _log(x: float) -> float:
     return f + (f * z * p + e * _LN2_LO - _HALF * z) + e * _LN2_HI
 
 
-@numba.njit(**_SCALAR)
-def _sigmoid(x: float) -> float:
+@numba.njit(**SCALAR)
+def sigmoid(x: float) -> float:
     return _ONE / (_ONE + _exp(-x))
 
 
-@numba.njit(**_SCALAR)
+@numba.njit(**SCALAR)
 def _tanh(x: float) -> float:
     return _ONE - _TWO / (_exp(x + x) + _ONE)
 
 
-@numba.njit(**_SCALAR)
+@numba.njit(**SCALAR)
 def _softplus(x: float) -> float:
     """log(1 + exp(x)), and x itself above torch's threshold 20."""
     return x if x > _SOFTPLUS_LINEAR else _log(_ONE + _exp(x))
@@ -138,7 +142,7 @@ def _compile(hid: int, pool: int, m_n: int):  # noqa: C901 - one loop nest, kept
     block = x_n if x_n <= 32 else 8
     x_rows = -(-x_n // block) * block
 
-    @numba.njit(**_JIT)
+    @numba.njit(**JIT)
     def rollout(
         origin: np.ndarray,
         step0: np.ndarray,
@@ -275,10 +279,10 @@ def _compile(hid: int, pool: int, m_n: int):  # noqa: C901 - one loop nest, kept
                                 gates[r, k] = v
                     for i in range(hid):
                         for k in range(LANES):
-                            cc = _sigmoid(gates[hid + i, k]) * c[i, a, k]
-                            cc += _sigmoid(gates[i, k]) * _tanh(gates[3 * hid + i, k])
+                            cc = sigmoid(gates[hid + i, k]) * c[i, a, k]
+                            cc += sigmoid(gates[i, k]) * _tanh(gates[3 * hid + i, k])
                             c[i, a, k] = cc
-                            h[i, a, k] = _sigmoid(gates[2 * hid + i, k]) * _tanh(cc)
+                            h[i, a, k] = sigmoid(gates[2 * hid + i, k]) * _tanh(cc)
                     # ---- head: mean and Cholesky factor of the action (m per step, agent frame) ----
                     for r in range(5):
                         for k in range(LANES):

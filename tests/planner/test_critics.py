@@ -142,6 +142,50 @@ def test_the_compiled_collision_cost_is_the_eager_definition(continuous, plans, 
         assert torch.equal(critic.raw(per_plan), critic.raw(ctx))
 
 
+def test_the_compiled_collision_cost_refuses_shapes_it_cannot_read() -> None:
+    from planner.collision_kernel import collision_cost
+
+    states, now = torch.zeros(5, 12, 3), torch.zeros(2, 2)
+    for people, people_now in (
+        (torch.zeros(3, 12, 2, 2), now),  # 3 forecasts for 5 plans
+        (torch.zeros(1, 11, 2, 2), now),  # a step short
+        (torch.zeros(1, 12, 2, 2), torch.zeros(3, 2)),  # a person more now
+    ):
+        with pytest.raises(ValueError, match="do not fit 5 plans of 12 steps"):
+            collision_cost(states, torch.zeros(3), people, people_now, 35.0, 0.2, True)
+
+
+def test_a_plans_collision_cost_does_not_depend_on_its_batch() -> None:
+    # the kernel's vector body and its scalar remainder give the same bits: a plan alone, or at any
+    # place in a batch of 803, costs the same
+    from planner.collision_kernel import collision_cost
+
+    g = torch.Generator().manual_seed(3)
+    states = torch.randn(803, 12, 3, generator=g)
+    people, now, start = torch.randn(1, 12, 7, 2, generator=g), torch.randn(7, 2, generator=g), torch.zeros(3)
+    batch = collision_cost(states, start, people, now, 35.0, 0.2, True)
+    for k in (0, 15, 16, 17, 800, 802):
+        assert torch.equal(collision_cost(states[k : k + 1], start, people, now, 35.0, 0.2, True), batch[k : k + 1])
+
+
+def test_the_cached_collision_kernel_is_a_fresh_compile() -> None:
+    # it inlines nar_kernel's sigmoid, whose edits numba's on-disk cache of this kernel does not see
+    import numba
+
+    from planner import collision_kernel
+    from planner.models.nar_kernel import JIT
+
+    fresh = numba.njit(**dict(JIT, cache=False))(collision_kernel._cost.py_func)
+    g = np.random.default_rng(0)
+    rx, ry = g.normal(size=(2, 13, 70)).astype(np.float32)
+    px, py = g.normal(size=(2, 13, 4, 1)).astype(np.float32)
+    for continuous in (True, False):
+        ours, theirs = np.empty(70, np.float32), np.empty(70, np.float32)
+        collision_kernel._cost(rx, ry, px, py, np.float32(35.0), np.float32(7.0), continuous, ours)
+        fresh(rx, ry, px, py, np.float32(35.0), np.float32(7.0), continuous, theirs)
+        assert np.array_equal(ours, theirs)
+
+
 def test_map_critic_averages_its_substeps():
     # an obstacle point at (1, 0); two points per step: one lethal (1000), one free (0) -> 500
     costmap = CostmapBuilder(CostmapParams(), 0.178, 1.0).build(np.zeros(2), np.array([[1.02, 0.02]]), None)
