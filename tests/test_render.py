@@ -225,6 +225,12 @@ def _episode(path: Path):
     return Episode.build(sc, p, None)
 
 
+def _default_scenario_text() -> str:
+    """scenarios/default.yaml with its crowd file made absolute, so that it loads from any folder."""
+    text = (REPO / "scenarios" / "default.yaml").read_text()
+    return text.replace("file: crowds/crossing.txt", f"file: {REPO / 'scenarios/crowds/crossing.txt'}")
+
+
 def _blob_centroid(frame: np.ndarray, near_px: np.ndarray, others_px: list[np.ndarray]) -> tuple[np.ndarray, int]:
     """Centroid (col, row) px and size of the non-floor pixels closer to `near_px` than to any of `others_px`.
 
@@ -287,9 +293,7 @@ def test_person_colours_follow_the_dataset_id() -> None:
 def test_the_renderer_colours_each_person_by_id(tmp_path: Path, gl_ready: None) -> None:
     from twin import render
 
-    crowd = (REPO / "scenarios" / "default.yaml").read_text()
-    crowd = crowd.replace("file: crowds/crossing.txt", f"file: {REPO / 'scenarios/crowds/crossing.txt'}")
-    ep = _episode(write_scenario(tmp_path, crowd.replace("body: capsule", "body: legged")))
+    ep = _episode(write_scenario(tmp_path, _default_scenario_text().replace("body: capsule", "body: legged")))
     ids = ep.people_ids
     assert len(ids) >= 2
     opts = render.VideoOptions(camera="chase", width=160, height=120)
@@ -322,15 +326,7 @@ def recorded_run(tmp_path_factory: pytest.TempPathFactory, gl_ready: None):
     from twin import recording, render
 
     tmp = tmp_path_factory.mktemp("recorded")
-    ep = _episode(
-        write_scenario(
-            tmp,
-            (REPO / "scenarios" / "default.yaml")
-            .read_text()
-            .replace("file: crowds/crossing.txt", f"file: {REPO / 'scenarios/crowds/crossing.txt'}")
-            .replace("timeout_s: 40.0", "timeout_s: 2.0"),
-        )
-    )
+    ep = _episode(write_scenario(tmp, _default_scenario_text().replace("timeout_s: 40.0", "timeout_s: 2.0")))
     opts = render.VideoOptions(camera="overview", fps=10.0, width=320, height=240)
     log = recording.Recorder(tmp / "run.mcap", ep)
     with render.LiveVideo(ep, tmp / "live.mp4", opts) as video:
@@ -368,15 +364,7 @@ def test_overlays_kept_between_frames_draw_what_a_rebuild_draws(tmp_path: Path, 
 
     from twin import render
 
-    ep = _episode(
-        write_scenario(
-            tmp_path,
-            (REPO / "scenarios" / "default.yaml")
-            .read_text()
-            .replace("file: crowds/crossing.txt", f"file: {REPO / 'scenarios/crowds/crossing.txt'}")
-            .replace("timeout_s: 40.0", "timeout_s: 1.5"),
-        )
-    )
+    ep = _episode(write_scenario(tmp_path, _default_scenario_text().replace("timeout_s: 40.0", "timeout_s: 1.5")))
     snapshot = render.Snapshots(ep.scenario.lidar_every)
     snaps = []
     ep.run(step_observers=(lambda view: snaps.append(snapshot(view)),))
