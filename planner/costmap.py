@@ -14,7 +14,7 @@ robot's footprint: with d the distance from a cell centre to the nearest obstacl
 
 where r_lethal = robot radius + safety_margin_m: a robot centre in a lethal cell touches an
 obstacle. The distances come from an exact Euclidean distance transform bounded to the inflation
-reach (`distance_transform`), so building the map is a few dozen vectorised array passes.
+reach (`distance_transform`, compiled in `planner.costmap_kernel`).
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ import torch
 from planner.api import OccupancyGrid
 from planner.settings import CostmapParams
 
-_FAR = np.float32(1e9)  # "no obstacle within reach" in squared cells
 
 
 def distance_transform(occupied: np.ndarray, max_cells: int) -> np.ndarray:
@@ -47,38 +46,18 @@ def distance_transform(occupied: np.ndarray, max_cells: int) -> np.ndarray:
 def squared_distance_transform(occupied: np.ndarray, max_cells: int) -> np.ndarray:
     """Squared `distance_transform` (float32 holding exact integers; +inf beyond `max_cells`).
 
-    Separable (Felzenszwalb and Huttenlocher's decomposition of the squared distance): first the
-    exact distance to the nearest occupied cell in the same row (running max/min of indices), then
-    a min-plus convolution with dy^2 along y over offsets -max_cells..max_cells. Exact for every
-    distance <= max_cells, since the nearest obstacle of such a cell is within max_cells rows.
-    Cost O(rows * cols * max_cells), a few array passes per offset.
+    Exact for every distance <= max_cells (integer arithmetic throughout):
+    `planner.costmap_kernel.squared_distance`, compiled, imported on the first call so that the
+    planners that never build a map do not load numba.
     """
-    occupied = np.asarray(occupied, dtype=bool)
+    from planner.costmap_kernel import squared_distance
+
+    occupied = np.ascontiguousarray(occupied, dtype=bool)
     if occupied.ndim != 2:
         raise ValueError(f"occupied must be a 2-D grid, got shape {occupied.shape}")
-    n = int(max_cells)
-    rows, cols = occupied.shape
-    if n < 1:
-        return np.where(occupied, np.float32(0.0), np.float32(np.inf)).astype(np.float32)
-    # pass 1, along x, exact in 1-D: the nearest occupied cell to the left and to the right of
-    # each cell in its row, from running maxima / minima of occupied column indices
-    col = np.arange(cols)
-    left = np.maximum.accumulate(np.where(occupied, col, -(10 * n + cols)), axis=1)
-    right = np.minimum.accumulate(np.where(occupied, col, 10 * n + 2 * cols)[:, ::-1], axis=1)[:, ::-1]
-    dx = np.minimum(col - left, right - col).astype(np.float32)
-    g = np.where(dx <= n, dx * dx, _FAR).astype(np.float32)
-    # pass 2, along y: min over dy of g(row + dy) + dy^2
-    padded = np.full((rows + 2 * n, cols), _FAR, dtype=np.float32)
-    padded[n : n + rows] = g
-    h = g.copy()
-    tmp = np.empty_like(h)
-    for d in range(1, n + 1):
-        dd = np.float32(d * d)
-        np.minimum(padded[n + d : n + d + rows], padded[n - d : n - d + rows], out=tmp)
-        tmp += dd
-        np.minimum(h, tmp, out=h)
-    h[h > n * n] = np.inf
-    return h
+    out = np.empty(occupied.shape, dtype=np.float32)
+    squared_distance(occupied, max(int(max_cells), 0), out)
+    return out
 
 
 @dataclass(frozen=True)
@@ -137,6 +116,9 @@ class CostmapBuilder:
         # occur (integers 0..max^2): the per-step map is then one table lookup
         d_m = np.sqrt(np.arange(self.max_cells**2 + 1, dtype=np.float64)) * res
         self._table = np.append(profile(d_m, self.lethal_m, params), 0.0).astype(np.float32)
+        from planner.costmap_kernel import costs  # numba: loaded with the first builder, not on import
+
+        self._costs = costs
 
     def build(self, pose_xy: np.ndarray, points_world: np.ndarray, static_map: OccupancyGrid | None) -> LocalCostmap:
         """The costmap around `pose_xy` (2,) from obstacle points (M, 2) and the static map.
@@ -154,9 +136,10 @@ class CostmapBuilder:
             keep = (cr[:, 0] >= 0) & (cr[:, 0] < n) & (cr[:, 1] >= 0) & (cr[:, 1] < n)
             occupied[cr[keep, 1], cr[keep, 0]] = True
         d2 = squared_distance_transform(occupied, self.max_cells)
-        # the table has one entry past max^2 for "beyond reach" (cost 0); min(inf, x) = x
-        cost = self._table[np.minimum(d2, np.float32(len(self._table) - 1)).astype(np.int64)]
-        cost[0, :] = cost[-1, :] = cost[:, 0] = cost[:, -1] = 0.0  # the ring `lookup` clamps onto
+        # the table has one entry past max^2 for "beyond reach" (cost 0); the outermost ring is 0,
+        # the ring `lookup` clamps onto
+        cost = np.empty((n, n), dtype=np.float32)
+        self._costs(d2, self._table, cost)
         return LocalCostmap((float(origin[0]), float(origin[1])), res, torch.from_numpy(cost), d2)
 
 
@@ -184,11 +167,19 @@ def resample(grid: OccupancyGrid, origin_xy: np.ndarray, resolution_m: float, ce
 
 
 def remove_near(points: np.ndarray, centres: np.ndarray, radius_m: float) -> np.ndarray:
-    """Points (M, 2) farther than `radius_m` from every centre (H, 2)."""
+    """Points (M, 2) farther than `radius_m` from every centre (H, 2) (`costmap_kernel.far_from`)."""
     if len(points) == 0 or len(centres) == 0:
         return points
-    d2 = ((points[:, None, :] - centres[None, :, :]) ** 2).sum(-1)  # (M, H), H <= a handful
-    return points[(d2 > radius_m * radius_m).all(axis=1)]
+    from planner.costmap_kernel import far_from
+
+    keep = np.empty(len(points), dtype=bool)
+    far_from(
+        np.ascontiguousarray(points, dtype=np.float64),
+        np.ascontiguousarray(centres, dtype=np.float64),
+        float(radius_m) * float(radius_m),
+        keep,
+    )
+    return points[keep]
 
 
 def scan_points_world(obs_pose: np.ndarray, points_robot: np.ndarray) -> np.ndarray:

@@ -1,5 +1,6 @@
 """The local costmap: the bounded distance transform against brute force, the inflation profile,
-look-ups, the static map resampled into the window, people's returns removed."""
+look-ups, the static map resampled into the window, people's returns removed (the compiled passes of
+`planner.costmap_kernel` against the numpy expressions that define them)."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from planner.costmap import (
     remove_near,
     resample,
     scan_points_world,
+    squared_distance_transform,
 )
 
 
@@ -35,6 +37,80 @@ def test_distance_transform_is_exact_within_reach(seed):
         brute = np.full(occ.shape, np.inf)
     brute[brute > n] = np.inf
     np.testing.assert_array_equal(d, brute.astype(np.float32))
+
+
+def _brute_squared(occ: np.ndarray, n: int) -> np.ndarray:
+    """Squared distance in cells to the nearest occupied cell, +inf beyond n (float32), by brute force."""
+    rows, cols = np.nonzero(occ)
+    gy, gx = np.mgrid[0 : occ.shape[0], 0 : occ.shape[1]]
+    if not len(rows):
+        return np.full(occ.shape, np.inf, np.float32)
+    d2 = ((gy[..., None] - rows) ** 2 + (gx[..., None] - cols) ** 2).min(-1).astype(np.float64)
+    d2[d2 > max(n, 0) ** 2] = np.inf
+    return d2.astype(np.float32)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_squared_distance_transform_is_exact_on_odd_grids(seed):
+    # shapes of one row or column, grids narrower than the reach, empty and full grids, n <= 0,
+    # obstacles in clusters (the envelope's many pops) and lines (walls seen by the lidar)
+    rng = np.random.default_rng(100 + seed)
+    shape = tuple(int(v) for v in rng.integers(1, 40, 2))
+    kind = seed % 5
+    if kind == 0:
+        occ = rng.random(shape) < rng.choice([0.0, 1.0, 0.5])
+    elif kind == 1:
+        occ = np.zeros(shape, bool)
+        occ[int(rng.integers(shape[0])), :] = True
+    elif kind == 2:
+        occ = np.zeros(shape, bool)
+        r, c = (int(rng.integers(k)) for k in shape)
+        occ[max(r - 2, 0) : r + 3, max(c - 2, 0) : c + 3] = rng.random(occ[max(r - 2, 0) : r + 3, max(c - 2, 0) : c + 3].shape) < 0.6
+    else:
+        occ = rng.random(shape) < rng.choice([0.005, 0.02, 0.1, 0.3])
+    n = int(rng.integers(-2, 50))
+    got = squared_distance_transform(occ, n)
+    assert got.dtype == np.float32 and got.shape == occ.shape
+    np.testing.assert_array_equal(got, _brute_squared(occ, n))
+
+
+def test_squared_distance_transform_on_the_planners_window():
+    # the window MPPI builds (172 x 172 cells, reach 14 cells) with a scan's worth of returns
+    rng = np.random.default_rng(7)
+    occ = np.zeros((172, 172), bool)
+    occ[rng.integers(0, 172, 600), rng.integers(0, 172, 600)] = True
+    occ[40, 10:150] = True  # a wall
+    np.testing.assert_array_equal(squared_distance_transform(occ, 14), _brute_squared(occ, 14))
+
+
+def test_squared_distance_transform_refuses_a_grid_that_is_not_2d():
+    with pytest.raises(ValueError, match="2-D grid"):
+        squared_distance_transform(np.zeros((2, 3, 4), bool), 3)
+
+
+def test_remove_near_keeps_what_numpy_keeps():
+    # the definition: keep where the float64 squared distance ((p - c) ** 2).sum(-1) exceeds r^2 for
+    # every centre; points exactly on the radius, a NaN point (never farther: removed), inf points
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        centres = rng.normal(size=(int(rng.integers(1, 6)), 2))
+        pts = rng.normal(size=(int(rng.integers(1, 60)), 2)) * 2.0
+        pts[0] = centres[0] + [0.35, 0.0]
+        pts[-1, int(rng.integers(2))] = rng.choice([np.nan, np.inf, 0.1])
+        want = pts[(((pts[:, None, :] - centres[None, :, :]) ** 2).sum(-1) > 0.35 * 0.35).all(axis=1)]
+        np.testing.assert_array_equal(remove_near(pts, centres, 0.35), want)
+
+
+def test_costs_beyond_reach_are_zero_and_the_ring_is_free():
+    b = CostmapBuilder(CostmapParams(), 0.178, 1.0)
+    cm = b.build(np.zeros(2), np.array([[0.02, 0.02], [-2.0, -2.0]]), None)
+    cost, d2 = cm.cost.numpy(), cm.squared_cells
+    inner = (slice(1, -1), slice(1, -1))
+    # every inner cell: the profile's value at its distance, 0 where nothing is within reach
+    want = np.where(np.isfinite(d2), b._table[np.minimum(d2, len(b._table) - 1).astype(np.int64)], 0.0)
+    np.testing.assert_array_equal(cost[inner], want[inner].astype(np.float32))
+    assert (cost[0] == 0).all() and (cost[-1] == 0).all() and (cost[:, 0] == 0).all() and (cost[:, -1] == 0).all()
+    assert np.isinf(d2).any() and (cost[inner][np.isinf(d2[inner])] == 0).all()
 
 
 def test_profile_by_hand():
