@@ -29,7 +29,6 @@ from planner.api import OccupancyGrid
 from planner.settings import CostmapParams
 
 
-
 def distance_transform(occupied: np.ndarray, max_cells: int) -> np.ndarray:
     """Euclidean distance (in cells) from each cell centre to the nearest occupied cell centre.
 
@@ -81,16 +80,33 @@ class LocalCostmap:
         """Cost at world points (..., 2) (nearest cell); 0 outside the window.
 
         The outermost ring of cells is kept at cost 0 (`CostmapBuilder`), so points outside are
-        clamped onto it instead of being masked: half the operations. The window covers every point
-        a plan can reach with room to spare, so the ring never holds a cost that matters.
+        clamped onto it instead of being masked. The window covers every point a plan can reach
+        with room to spare, so the ring never holds a cost that matters. Float32 arithmetic as
+        torch's: cell = floor((x - origin) * (1 / resolution)) (`costmap_kernel.lookup`).
         """
-        rows, cols = self.cost.shape
-        inv = 1.0 / self.resolution_m
-        c = torch.floor((xy[..., 0] - self.origin_xy[0]) * inv).long().clamp_(0, cols - 1)
-        r = torch.floor((xy[..., 1] - self.origin_xy[1]) * inv).long().clamp_(0, rows - 1)
-        flat = r.mul_(cols).add_(c)
-        # index_select, not advanced indexing: the same values, at less cost per call
-        return torch.index_select(self.cost.reshape(-1), 0, flat.reshape(-1)).view(flat.shape)
+        from planner.costmap_kernel import lookup
+
+        flat = np.ascontiguousarray(xy.detach().reshape(-1, 2).numpy(), dtype=np.float32)
+        out = np.empty(len(flat), dtype=np.float32)
+        lookup(flat, *self._frame(), self.cost.numpy(), out)
+        return torch.from_numpy(out).view(xy.shape[:-1])
+
+    def along(self, start: torch.Tensor, states: torch.Tensor, fractions: np.ndarray) -> torch.Tensor:
+        """(K, T * S) the cost at the S points `fractions` (S,) of the way along each step's chord
+        (`torch.lerp` of the previous position, `start` (>=2,) for step 0, and states (K, T, >=2)),
+        each step's points in order: `lookup` of those points (`costmap_kernel.along`)."""
+        from planner.costmap_kernel import along
+
+        k, t_len = states.shape[:2]
+        out = np.empty((k, t_len * len(fractions)), dtype=np.float32)
+        x0, y0 = (np.float32(v) for v in start[:2].tolist())
+        s = np.ascontiguousarray(states.detach().numpy(), dtype=np.float32)
+        along(x0, y0, s, np.asarray(fractions, dtype=np.float32), *self._frame(), self.cost.numpy(), out)
+        return torch.from_numpy(out)
+
+    def _frame(self) -> tuple[np.float32, np.float32, np.float32]:
+        """The origin and the inverse resolution as the cell arithmetic takes them (float32)."""
+        return np.float32(self.origin_xy[0]), np.float32(self.origin_xy[1]), np.float32(1.0 / self.resolution_m)
 
 
 class CostmapBuilder:

@@ -15,14 +15,45 @@ of it memory traffic of the intermediate arrays. Here each is one loop nest.
   multiplication), so the result has no rounding at all: any exact method gives the same bits.
 - `far_from`: which points lie farther than a radius from every centre, with the squared distance
   as numpy forms it, (dx * dx) + (dy * dy) in float64 and no contraction, so the same points go.
+- `lookup` and `along`: the cost under points, and under the S points along each step's chord of
+  K plans (phi1's evaluation points), where eager PyTorch took a dozen tensor passes (lerps,
+  concatenation, floor, clamp, gather). The arithmetic is PyTorch's, so the costs are its bits:
+  the chord points as `torch.lerp` forms them (one fused multiply-add, the weight's side chosen at
+  0.5), the cell as floor((x - origin) * (1 / resolution)) in float32, clamped onto the grid.
+  tests/planner/test_costmap.py holds both to the eager expressions bit for bit.
 """
 
 from __future__ import annotations
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
-_JIT = {"cache": True, "nogil": True}  # no fast-math: far_from's comparisons must round as numpy's
+_JIT = {"cache": True, "nogil": True}  # no fast-math: every result must round as numpy's or torch's
+_F = np.float32
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):  # noqa: ARG001 - numba's intrinsic signature
+    """a * b + c rounded once (float32), as `torch.lerp`'s kernel computes it."""
+
+    def codegen(context, builder, signature, args):  # noqa: ARG001
+        f = ir.FloatType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [f], ir.FunctionType(f, [f, f, f]))
+        return builder.call(fn, args)
+
+    return types.float32(types.float32, types.float32, types.float32), codegen
+
+
+@numba.njit(inline="always", **_JIT)
+def _cost_at(x, y, origin_x, origin_y, inverse, cost):  # pragma: no cover - compiled
+    """The cost of the cell under (x, y), float32 throughout, clamped onto the grid."""
+    rows, cols = cost.shape
+    c = min(max(int(np.floor((x - origin_x) * inverse)), 0), cols - 1)
+    r = min(max(int(np.floor((y - origin_y) * inverse)), 0), rows - 1)
+    return cost[r, c]
 
 
 @numba.njit(**_JIT)
@@ -120,3 +151,31 @@ def costs(squared, table, out):  # pragma: no cover - compiled
     for r in range(rows):
         out[r, 0] = 0.0
         out[r, cols - 1] = 0.0
+
+
+@numba.njit(**_JIT)
+def lookup(xy, origin_x, origin_y, inverse, cost, out):  # pragma: no cover - compiled
+    """out (N,) float32: the cost under each of the points xy (N, 2) float32."""
+    for i in range(xy.shape[0]):
+        out[i] = _cost_at(xy[i, 0], xy[i, 1], origin_x, origin_y, inverse, cost)
+
+
+@numba.njit(**_JIT)
+def along(start_x, start_y, states, fractions, origin_x, origin_y, inverse, cost, out):  # pragma: no cover
+    """out (K, T * S) float32: the cost at the S points `fractions` (S,) of the way along each step's
+    chord, from the plan's previous position (the start for step 0) to states (K, T, >=2) float32."""
+    plans, steps = states.shape[0], states.shape[1]
+    half = _F(0.5)
+    for k in range(plans):
+        x0, y0 = start_x, start_y
+        for t in range(steps):
+            x1, y1 = states[k, t, 0], states[k, t, 1]
+            dx, dy = x1 - x0, y1 - y0
+            for s in range(fractions.shape[0]):
+                w = fractions[s]
+                if abs(w) < half:  # torch.lerp: from the start below a weight of 0.5, from the end above
+                    x, y = _fma(w, dx, x0), _fma(w, dy, y0)
+                else:
+                    x, y = _fma(w - _F(1.0), dx, x1), _fma(w - _F(1.0), dy, y1)
+                out[k, t * fractions.shape[0] + s] = _cost_at(x, y, origin_x, origin_y, inverse, cost)
+            x0, y0 = x1, y1

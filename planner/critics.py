@@ -33,6 +33,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 
 from planner.costmap import LocalCostmap
@@ -42,21 +43,17 @@ from planner.settings import CollisionParams, CriticParams, critic_params
 
 @dataclass(frozen=True)
 class CriticContext:
-    """Everything a critic may read about one batch of K plans (read-only by convention).
-
-    N = T * S map evaluation points: the end of each of the S substeps of each of the T steps.
-    """
+    """Everything a critic may read about one batch of K plans (read-only by convention)."""
 
     actions: torch.Tensor  # (K, T, 2) feasible (v_mps, w_radps) per step
     start: torch.Tensor  # (3,) world x_m, y_m, yaw_rad now
     states: torch.Tensor  # (K, T, 3) world x_m, y_m, yaw_rad after steps 1..T
-    points: torch.Tensor  # (K, N, 2) robot positions at the N map points
     people_now: torch.Tensor  # (H, 2) people positions now
     people: torch.Tensor  # (K or 1, T, H, 2) predicted people after steps 1..T (1: shared by all plans)
     goal: torch.Tensor  # (2,) the local goal, world
     costmap: LocalCostmap
     prediction: Prediction
-    substeps: int  # S
+    substeps: int  # S: phi1 reads the map at the end of each of the S substeps of each step
 
 
 class Critic:
@@ -84,9 +81,13 @@ class MapCritic(Critic):
     """phi1: the local costmap along the plan, averaged over the substeps of each step."""
 
     name = "map"
+    _fractions = np.zeros(0, dtype=np.float32)
 
     def raw(self, ctx: CriticContext) -> torch.Tensor:
-        return ctx.costmap.lookup(ctx.points).sum(dim=1) * (1.0 / ctx.substeps)
+        s = ctx.substeps
+        if len(self._fractions) != s:  # the chord's points: 1/S, 2/S, .., 1 of the way along
+            self._fractions = np.arange(1, s + 1, dtype=np.float32) / np.float32(s)
+        return ctx.costmap.along(ctx.start, ctx.states, self._fractions).sum(dim=1) * (1.0 / s)
 
 
 class CollisionCritic(Critic):

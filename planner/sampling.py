@@ -191,8 +191,6 @@ class SamplingCore:
         self.scenes = LocalSceneBuilder(name, params, self.predictor)
         self.generator = self.scenes.generator  # the episode's one stream: goals and samples
         self.std = torch.tensor([params.noise_v_mps, params.noise_w_radps], dtype=DTYPE)
-        s = params.substeps
-        self._frac = (torch.arange(1, s + 1, dtype=DTYPE) / s).tolist()  # the S substep fractions
         self._shared_people = not self.predictor.conditioned  # one forecast for all plans
         self.reach_m = self.limits.v_max_mps * params.horizon_steps * params.step_s
         self.shift_steps = self.control_period_s / params.step_s
@@ -271,7 +269,6 @@ class SamplingCore:
             actions=actions,
             start=problem.start,
             states=states,
-            points=self._map_points(problem, states),
             people_now=problem.scene.position,
             people=people,
             goal=problem.goal,
@@ -284,19 +281,6 @@ class SamplingCore:
         for cost in terms.values():
             total = total + cost
         return Evaluation(actions, states, prediction, terms, total)
-
-    def _map_points(self, problem: Problem, states: torch.Tensor) -> torch.Tensor:
-        """(K, T * S, 2) robot positions at the S points per step along each step's chord."""
-        s = self.params.substeps
-        robot = states[..., :2]
-        if s == 1:
-            return robot
-        k, t_len = robot.shape[:2]
-        prev = torch.cat([problem.start[:2].expand(k, 1, 2), robot[:, :-1]], dim=1)
-        # one lerp per substep with a scalar weight, then interleaved: the same numbers as one lerp
-        # with a broadcast (1, 1, S, 1) weight, and cheaper (benchmarks/planners.py times the plan call)
-        points = torch.cat([torch.lerp(prev, robot, w).unsqueeze(2) for w in self._frac], dim=2)
-        return points.reshape(k, t_len * s, 2)
 
     # ---- results ----
 

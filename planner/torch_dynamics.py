@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
 from planner.api import RobotLimits
@@ -39,6 +40,7 @@ class TorchDynamics:
         self.bound_lo = torch.tensor([limits.v_min_mps, -limits.w_max_radps], dtype=dtype)
         self.bound_hi = torch.tensor([limits.v_max_mps, limits.w_max_radps], dtype=dtype)
         self.reach = torch.tensor([limits.a_max_mps2, limits.alpha_max_radps2], dtype=dtype) * self.step_s
+        self._limits = (self.bound_lo.numpy(), self.bound_hi.numpy(), self.reach.numpy())  # views, for the kernel
 
     def window(self, current: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(lo, hi), each like `current` (..., 2): the dynamic window of one step (see `dynamic_window`)."""
@@ -55,7 +57,7 @@ class TorchDynamics:
         """Clip step t into the window of the clipped step t-1, step 0 into that of `current`.
 
         This is the inner loop of the paper's MPPI (Algorithm 3): per sample and per step the
-        clipped velocity becomes the next step's current velocity. Loops over T only.
+        clipped velocity becomes the next step's current velocity.
 
         Args:
             actions: (K, T, 2) requested actions.
@@ -72,16 +74,18 @@ class TorchDynamics:
             )
         # Within the bounds, the window of a feasible previous action is just [prev - reach,
         # prev + reach]: clamping a request that is already within the (convex) bounds toward a
-        # previous action that is within them too cannot leave them. So the bounds are applied once
-        # to the whole batch and the loop clamps by the rate only; only step 0, whose `current` is a
-        # measurement that may lie outside the bounds, gets the full window.
-        out = torch.clamp(actions, min=self.bound_lo, max=self.bound_hi)
-        previous = self.clip(out[:, 0], current)
-        out[:, 0] = previous
-        reach = self.reach
-        for t in range(1, actions.shape[1]):
-            torch.clamp(out[:, t], min=previous - reach, max=previous + reach, out=out[:, t])
-            previous = out[:, t]
+        # previous action that is within them too cannot leave them. So the bounds are applied to
+        # every request and the steps after the first are clamped by the rate only; only step 0,
+        # whose `current` is a measurement that may lie outside the bounds, gets the full window.
+        # One compiled pass (`planner.dynamics_kernel`, imported here so that GCBC, which never
+        # clips a sequence, does not load numba).
+        from planner.dynamics_kernel import clip_sequence
+
+        def arr(x: torch.Tensor) -> np.ndarray:
+            return np.ascontiguousarray(x.detach().to(self.dtype).numpy())
+
+        out = torch.empty(actions.shape, dtype=self.dtype)
+        clip_sequence(arr(actions), arr(current.reshape(-1, ACTION_DIM)), *self._limits, out.numpy())
         return out
 
     def track(self, state0: torch.Tensor, current: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:

@@ -65,7 +65,8 @@ def test_squared_distance_transform_is_exact_on_odd_grids(seed):
     elif kind == 2:
         occ = np.zeros(shape, bool)
         r, c = (int(rng.integers(k)) for k in shape)
-        occ[max(r - 2, 0) : r + 3, max(c - 2, 0) : c + 3] = rng.random(occ[max(r - 2, 0) : r + 3, max(c - 2, 0) : c + 3].shape) < 0.6
+        block = (slice(max(r - 2, 0), r + 3), slice(max(c - 2, 0), c + 3))
+        occ[block] = rng.random(occ[block].shape) < 0.6
     else:
         occ = rng.random(shape) < rng.choice([0.005, 0.02, 0.1, 0.3])
     n = int(rng.integers(-2, 50))
@@ -160,3 +161,52 @@ def test_people_returns_are_removed_and_scan_points_go_to_the_world():
     np.testing.assert_allclose(
         scan_points_world(np.array([1.0, 2.0, math.pi / 2]), np.array([[1.0, 0.0]])), [[1.0, 3.0]], atol=1e-12
     )
+
+
+def _eager_lookup(cm, xy: torch.Tensor) -> torch.Tensor:
+    """The cost under points (..., 2) as eager PyTorch computes it (the compiled lookup's definition)."""
+    rows, cols = cm.cost.shape
+    inv = 1.0 / cm.resolution_m
+    c = torch.floor((xy[..., 0] - cm.origin_xy[0]) * inv).long().clamp_(0, cols - 1)
+    r = torch.floor((xy[..., 1] - cm.origin_xy[1]) * inv).long().clamp_(0, rows - 1)
+    return torch.index_select(cm.cost.reshape(-1), 0, (r * cols + c).reshape(-1)).view(c.shape)
+
+
+def _eager_chord_points(start: torch.Tensor, states: torch.Tensor, substeps: int) -> torch.Tensor:
+    """(K, T * S, 2) the S points along each step's chord, by torch.lerp."""
+    robot = states[..., :2]
+    k, t_len = robot.shape[:2]
+    prev = torch.cat([start[:2].expand(k, 1, 2), robot[:, :-1]], dim=1)
+    fractions = (torch.arange(1, substeps + 1, dtype=torch.float32) / substeps).tolist()
+    return torch.stack([torch.lerp(prev, robot, w) for w in fractions], dim=2).reshape(k, t_len * substeps, 2)
+
+
+@pytest.mark.parametrize("substeps", [1, 2, 3, 4, 5, 7])
+def test_costs_along_the_chords_are_the_eager_lookups_bit_for_bit(substeps):
+    # plans wandering over the window and out of it, a wall and scattered returns in the map
+    rng = np.random.default_rng(substeps)
+    builder = CostmapBuilder(CostmapParams(), 0.178, 3.36)
+    walls = np.stack([np.linspace(-3, 3, 200), np.full(200, 1.3)], 1)
+    cm = builder.build(np.array([0.3, -0.2]), np.concatenate([walls, rng.normal(size=(300, 2)) * 2]), None)
+    g = torch.Generator().manual_seed(substeps)
+    start = torch.tensor([0.3, -0.2, 0.4])
+    steps = torch.randn(64, 12, 3, generator=g) * torch.tensor([0.4, 0.4, 0.2])
+    states = start + steps.cumsum(1)
+    states[5, 3:, :2] += 9.0  # leaves the window after step 3: clamped onto its free ring
+    fractions = np.arange(1, substeps + 1, dtype=np.float32) / np.float32(substeps)
+    want = _eager_lookup(cm, _eager_chord_points(start, states, substeps))
+    got = cm.along(start, states, fractions)
+    assert got.dtype == torch.float32 and got.shape == (64, 12 * substeps)
+    assert torch.equal(got, want)
+    assert torch.equal(cm.along(start, states[:, :, :2], fractions), want)  # positions only, strided
+    assert want[5, 4 * substeps :].eq(0).all() and (want > 0).any() and want.eq(1000.0).any()
+
+
+def test_lookup_is_the_eager_lookup_bit_for_bit():
+    rng = np.random.default_rng(11)
+    returns = rng.normal(size=(400, 2)) * 3 + [5, 2]
+    cm = CostmapBuilder(CostmapParams(), 0.178, 3.36).build(np.array([5.0, 2.0]), returns, None)
+    xy = torch.from_numpy((rng.normal(size=(7, 33, 2)) * 3 + [5, 2]).astype(np.float32))
+    assert torch.equal(cm.lookup(xy), _eager_lookup(cm, xy))
+    assert torch.equal(cm.lookup(xy[:, ::2]), _eager_lookup(cm, xy[:, ::2]))  # a strided view
+    assert cm.lookup(xy).shape == (7, 33)

@@ -28,22 +28,20 @@ def sig(x: float) -> float:
 
 
 def context(
-    points, people=None, goal=(0.0, 0.0), substeps=1, prediction=None, costmap=None, start=(0.0, 0.0), people_now=None
+    positions, people=None, goal=(0.0, 0.0), substeps=1, prediction=None, costmap=None, start=(0.0, 0.0), now=None
 ):
-    """points (K, N, 2) map points; the states (yaw 0) are every S-th point; people (1, T, H, 2)."""
-    pts = torch.tensor(points, dtype=torch.float32)
-    k, n = pts.shape[:2]
-    t_len = n // substeps
+    """positions (K, T, 2) the plans' positions after each step (yaw 0); people (1, T, H, 2)."""
+    xy = torch.tensor(positions, dtype=torch.float32)
+    k, t_len = xy.shape[:2]
     ppl = torch.zeros(1, t_len, 0, 2) if people is None else torch.tensor(people, dtype=torch.float32)
-    now = ppl[0, 0] if people_now is None else torch.tensor(people_now, dtype=torch.float32)
-    states = torch.cat([pts[:, substeps - 1 :: substeps], torch.zeros(k, t_len, 1)], dim=-1)
+    now = ppl[0, 0] if now is None else torch.tensor(now, dtype=torch.float32)
+    states = torch.cat([xy, torch.zeros(k, t_len, 1)], dim=-1)
     if costmap is None:
         costmap = CostmapBuilder(CostmapParams(), 0.178, 1.0).build(np.zeros(2), np.zeros((0, 2)), None)
     return CriticContext(
         actions=torch.zeros(k, t_len, 2),
         start=torch.tensor([*start, 0.0]),
         states=states,
-        points=pts,
         people_now=now,
         people=ppl,
         goal=torch.tensor(goal, dtype=torch.float32),
@@ -74,7 +72,7 @@ def test_collision_at_the_closest_approach_within_a_step():
     assert float(CollisionCritic(CollisionParams()).raw(ctx)[0]) == pytest.approx(sig(-3.5), rel=1e-4)
     # both moving: robot (0, 0) -> (1, 0), person (1, 0.5) -> (0, 0.5): they pass at mid-step,
     # 0.5 m apart (sig(-10.5) = 2.75e-5); at the step end they are 1.118 m apart
-    ctx = context([[[1.0, 0.0]]], people=[[[[0.0, 0.5]]]], people_now=[[1.0, 0.5]], start=(0.0, 0.0))
+    ctx = context([[[1.0, 0.0]]], people=[[[[0.0, 0.5]]]], now=[[1.0, 0.5]], start=(0.0, 0.0))
     assert float(CollisionCritic(CollisionParams()).raw(ctx)[0]) == pytest.approx(sig(-10.5), rel=1e-3)
 
 
@@ -123,7 +121,6 @@ def test_the_compiled_collision_cost_is_the_eager_definition(continuous, plans, 
         actions=None,
         start=torch.tensor([0.1, -0.2, 0.0]),
         states=states,
-        points=None,
         people_now=now,
         people=ppl,
         goal=None,
@@ -187,10 +184,17 @@ def test_the_cached_collision_kernel_is_a_fresh_compile() -> None:
 
 
 def test_map_critic_averages_its_substeps():
-    # an obstacle point at (1, 0); two points per step: one lethal (1000), one free (0) -> 500
+    # an obstacle point at (1, 0); one step from (2.54, 0.54) to (-0.5, -0.5) read at two points: half
+    # way, (1.02, 0.02), lethal (1000), and at the end, free (0) -> 500. At three points: 1/3 and 2/3
+    # of the way, (1.53, 0.19) and (0.51, -0.15), both 0.54 m from the obstacle, in the band,
+    # exp(-6 (0.54 - 0.228)) each, and the end free: the mean is 2/3 of that (cells of 5 cm: 10 %)
     costmap = CostmapBuilder(CostmapParams(), 0.178, 1.0).build(np.zeros(2), np.array([[1.02, 0.02]]), None)
-    ctx = context([[[1.02, 0.02], [-0.5, -0.5]]], substeps=2, costmap=costmap)
-    assert float(MapCritic(MapParams()).raw(ctx)[0]) == pytest.approx(500.0)
+    critic = MapCritic(MapParams())
+    ctx = context([[[-0.5, -0.5]]], substeps=2, costmap=costmap, start=(2.54, 0.54))
+    assert float(critic.raw(ctx)[0]) == pytest.approx(500.0)
+    ctx = context([[[-0.5, -0.5]]], substeps=3, costmap=costmap, start=(2.54, 0.54))
+    d = math.hypot(2.54 - 3.04 / 3 - 1.02, 0.54 - 1.04 / 3 - 0.02)
+    assert float(critic.raw(ctx)[0]) == pytest.approx(2.0 / 3.0 * math.exp(-6.0 * (d - 0.228)), rel=0.1)
 
 
 def test_goal_critic_sums_distances_over_steps():

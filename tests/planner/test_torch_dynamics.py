@@ -157,3 +157,34 @@ def test_shapes_are_checked_at_the_boundary():
         TorchDynamics(LIMITS, 0.4, "rk4")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="step_s"):
         TorchDynamics(LIMITS, 0.0)
+
+
+def _eager_clip_sequence(dyn: TorchDynamics, actions: torch.Tensor, current: torch.Tensor) -> torch.Tensor:
+    """The clipping as eager PyTorch clamps (the compiled pass's definition)."""
+    out = torch.clamp(actions, min=dyn.bound_lo, max=dyn.bound_hi)
+    previous = dyn.clip(out[:, 0], current)
+    out[:, 0] = previous
+    for step in range(1, actions.shape[1]):
+        torch.clamp(out[:, step], min=previous - dyn.reach, max=previous + dyn.reach, out=out[:, step])
+        previous = out[:, step]
+    return out
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_clip_sequence_is_the_eager_clamps_bit_for_bit(dtype):
+    # requests far outside the bounds and within them, currents outside the bounds (a measurement),
+    # one current for all and one per sample, a NaN request (NaN from there on, as torch.clamp has it)
+    gen = torch.Generator().manual_seed(5)
+    dyn = TorchDynamics(LIMITS, 0.4, dtype=dtype)
+    request = (torch.randn((300, 12, 2), generator=gen) * torch.tensor([0.8, 2.5])).to(dtype)
+    request[7, 4, 1] = float("nan")
+    for current in (torch.tensor([0.3, 0.2]), torch.tensor([1.2, -3.0]), torch.randn((300, 2), generator=gen) * 2):
+        current = current.to(dtype)
+        got = dyn.clip_sequence(request, current)
+        want = _eager_clip_sequence(dyn, request, current)
+        assert got.dtype == dtype and torch.equal(got.nan_to_num(7.0), want.nan_to_num(7.0))
+        assert got[7, 4, 1].isnan() and want[7, 4, 1].isnan()
+    assert dyn.clip_sequence(request[:, :0], torch.zeros(2, dtype=dtype)).shape == (300, 0, 2)
+    strided, zero = request[:, ::2], torch.zeros(2, dtype=dtype)
+    want = _eager_clip_sequence(dyn, strided, zero).nan_to_num(7.0)
+    assert torch.equal(dyn.clip_sequence(strided, zero).nan_to_num(7.0), want)
