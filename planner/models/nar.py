@@ -368,5 +368,7 @@ class NAR(common.Saved, nn.Module):
             out,
             ll,
         )
-        xy = torch.from_numpy(out).permute(0, 4, 1, 3, 2).reshape(k_p, horizon, a_n, 2)[:k_n]
-        return xy, torch.from_numpy(ll).permute(0, 2, 1).reshape(k_p, a_n)[:k_n]
+        xy = np.empty((k_n, horizon, a_n, 2), np.float32)
+        xy_ll = np.empty((k_n, a_n), np.float32)
+        nar_kernel.by_plan(out, ll, k_n, xy, xy_ll)
+        return torch.from_numpy(xy), torch.from_numpy(xy_ll)

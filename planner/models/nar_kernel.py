@@ -119,6 +119,23 @@ def _softplus(x: float) -> float:
     return x if x > _SOFTPLUS_LINEAR else _log(_ONE + _exp(x))
 
 
+@numba.njit(**JIT)
+def by_plan(out, ll, plans, xy, xy_ll):  # pragma: no cover - compiled
+    """The kernel's chunked results in plan order: xy (plans, T, A, 2) from out (C, T, 2, A, LANES)
+    and xy_ll (plans, A) from ll (C, A, LANES), plan k being lane k % LANES of chunk k // LANES (a
+    copy: one pass, where a transposing reshape in torch took a strided gather about as long as a
+    tenth of the rollout)."""
+    lanes = out.shape[4]
+    for k in range(plans):
+        c, lane = k // lanes, k % lanes
+        for t in range(out.shape[1]):
+            for a in range(out.shape[3]):
+                xy[k, t, a, 0] = out[c, t, 0, a, lane]
+                xy[k, t, a, 1] = out[c, t, 1, a, lane]
+        for a in range(ll.shape[1]):
+            xy_ll[k, a] = ll[c, a, lane]
+
+
 def kernel(hidden: int, pool: int, slots: int):
     """The rollout compiled for a NAR of these widths and neighbour slots (memoised, cached on disk).
 
