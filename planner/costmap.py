@@ -55,7 +55,9 @@ def squared_distance_transform(occupied: np.ndarray, max_cells: int) -> np.ndarr
     if occupied.ndim != 2:
         raise ValueError(f"occupied must be a 2-D grid, got shape {occupied.shape}")
     out = np.empty(occupied.shape, dtype=np.float32)
-    squared_distance(occupied, max(int(max_cells), 0), out)
+    # no distance within the grid exceeds rows + cols: a larger bound changes nothing (and its
+    # square would overflow the kernel's integers)
+    squared_distance(occupied, min(max(int(max_cells), 0), sum(occupied.shape)), out)
     return out
 
 
@@ -77,7 +79,7 @@ class LocalCostmap:
         return np.sqrt(self.squared_cells) * np.float32(self.resolution_m)
 
     def lookup(self, xy: torch.Tensor) -> torch.Tensor:
-        """Cost at world points (..., 2) (nearest cell); 0 outside the window.
+        """Cost at float32 world points (..., >=2) (nearest cell); 0 outside the window.
 
         The outermost ring of cells is kept at cost 0 (`CostmapBuilder`), so points outside are
         clamped onto it instead of being masked. The window covers every point a plan can reach
@@ -86,27 +88,40 @@ class LocalCostmap:
         """
         from planner.costmap_kernel import lookup
 
-        flat = np.ascontiguousarray(xy.detach().reshape(-1, 2).numpy(), dtype=np.float32)
+        _check_points("lookup: xy", xy, xy.ndim - 1)
+        flat = np.ascontiguousarray(xy.detach()[..., :2].reshape(-1, 2).numpy())
         out = np.empty(len(flat), dtype=np.float32)
         lookup(flat, *self._frame(), self.cost.numpy(), out)
         return torch.from_numpy(out).view(xy.shape[:-1])
 
     def along(self, start: torch.Tensor, states: torch.Tensor, fractions: np.ndarray) -> torch.Tensor:
         """(K, T * S) the cost at the S points `fractions` (S,) of the way along each step's chord
-        (`torch.lerp` of the previous position, `start` (>=2,) for step 0, and states (K, T, >=2)),
-        each step's points in order: `lookup` of those points (`costmap_kernel.along`)."""
+        (`torch.lerp` of the previous position, `start` (>=2,) for step 0, and float32 states
+        (K, T, >=2)), each step's points in order: `lookup` of those points (`costmap_kernel.along`)."""
         from planner.costmap_kernel import along
 
+        _check_points("along: states", states, 2)
+        if start.numel() < 2:
+            raise ValueError(f"along: start must hold x and y, got shape {tuple(start.shape)}")
         k, t_len = states.shape[:2]
+        fractions = np.asarray(fractions, dtype=np.float32)
         out = np.empty((k, t_len * len(fractions)), dtype=np.float32)
-        x0, y0 = (np.float32(v) for v in start[:2].tolist())
-        s = np.ascontiguousarray(states.detach().numpy(), dtype=np.float32)
-        along(x0, y0, s, np.asarray(fractions, dtype=np.float32), *self._frame(), self.cost.numpy(), out)
+        x0, y0 = (np.float32(v) for v in start.reshape(-1)[:2].tolist())
+        s = np.ascontiguousarray(states.detach().numpy())
+        along(x0, y0, s, fractions, *self._frame(), self.cost.numpy(), out)
         return torch.from_numpy(out)
 
     def _frame(self) -> tuple[np.float32, np.float32, np.float32]:
         """The origin and the inverse resolution as the cell arithmetic takes them (float32)."""
         return np.float32(self.origin_xy[0]), np.float32(self.origin_xy[1]), np.float32(1.0 / self.resolution_m)
+
+
+def _check_points(what: str, xy: torch.Tensor, batch_dims: int) -> None:
+    """The kernels read x and y without bounds checks, in float32: anything else is refused here."""
+    if xy.dtype != torch.float32:
+        raise TypeError(f"{what} must be float32 (the planners' dtype), got {xy.dtype}")
+    if xy.ndim != batch_dims + 1 or xy.shape[-1] < 2:
+        raise ValueError(f"{what} must have shape ({', '.join(['N'] * batch_dims)}, >=2) (x, y), got {tuple(xy.shape)}")
 
 
 class CostmapBuilder:
@@ -132,9 +147,6 @@ class CostmapBuilder:
         # occur (integers 0..max^2): the per-step map is then one table lookup
         d_m = np.sqrt(np.arange(self.max_cells**2 + 1, dtype=np.float64)) * res
         self._table = np.append(profile(d_m, self.lethal_m, params), 0.0).astype(np.float32)
-        from planner.costmap_kernel import costs  # numba: loaded with the first builder, not on import
-
-        self._costs = costs
 
     def build(self, pose_xy: np.ndarray, points_world: np.ndarray, static_map: OccupancyGrid | None) -> LocalCostmap:
         """The costmap around `pose_xy` (2,) from obstacle points (M, 2) and the static map.
@@ -151,11 +163,13 @@ class CostmapBuilder:
             cr = np.floor((points_world - origin) / res).astype(np.int64)
             keep = (cr[:, 0] >= 0) & (cr[:, 0] < n) & (cr[:, 1] >= 0) & (cr[:, 1] < n)
             occupied[cr[keep, 1], cr[keep, 0]] = True
+        from planner.costmap_kernel import costs
+
         d2 = squared_distance_transform(occupied, self.max_cells)
         # the table has one entry past max^2 for "beyond reach" (cost 0); the outermost ring is 0,
         # the ring `lookup` clamps onto
         cost = np.empty((n, n), dtype=np.float32)
-        self._costs(d2, self._table, cost)
+        costs(d2, self._table, cost)
         return LocalCostmap((float(origin[0]), float(origin[1])), res, torch.from_numpy(cost), d2)
 
 
@@ -183,18 +197,18 @@ def resample(grid: OccupancyGrid, origin_xy: np.ndarray, resolution_m: float, ce
 
 
 def remove_near(points: np.ndarray, centres: np.ndarray, radius_m: float) -> np.ndarray:
-    """Points (M, 2) farther than `radius_m` from every centre (H, 2) (`costmap_kernel.far_from`)."""
+    """Points (M, 2) farther than `radius_m` from every centre (H, 2), compared in float64
+    (`costmap_kernel.far_from`)."""
     if len(points) == 0 or len(centres) == 0:
         return points
     from planner.costmap_kernel import far_from
 
-    keep = np.empty(len(points), dtype=bool)
-    far_from(
-        np.ascontiguousarray(points, dtype=np.float64),
-        np.ascontiguousarray(centres, dtype=np.float64),
-        float(radius_m) * float(radius_m),
-        keep,
-    )
+    pts = np.ascontiguousarray(points, dtype=np.float64)
+    ctr = np.ascontiguousarray(centres, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or ctr.ndim != 2 or ctr.shape[1] != 2:
+        raise ValueError(f"remove_near: points and centres must be (M, 2) and (H, 2), got {pts.shape} and {ctr.shape}")
+    keep = np.empty(len(pts), dtype=bool)
+    far_from(pts, ctr, float(radius_m) * float(radius_m), keep)
     return points[keep]
 
 

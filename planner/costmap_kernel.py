@@ -14,13 +14,18 @@ of it memory traffic of the intermediate arrays. Here each is one loop nest.
   The arithmetic is in integers (the envelope's breakpoints as fractions compared by cross
   multiplication), so the result has no rounding at all: any exact method gives the same bits.
 - `far_from`: which points lie farther than a radius from every centre, with the squared distance
-  as numpy forms it, (dx * dx) + (dy * dy) in float64 and no contraction, so the same points go.
-- `lookup` and `along`: the cost under points, and under the S points along each step's chord of
-  K plans (phi1's evaluation points), where eager PyTorch took a dozen tensor passes (lerps,
-  concatenation, floor, clamp, gather). The arithmetic is PyTorch's, so the costs are its bits:
-  the chord points as `torch.lerp` forms them (one fused multiply-add, the weight's side chosen at
-  0.5), the cell as floor((x - origin) * (1 / resolution)) in float32, clamped onto the grid.
-  tests/planner/test_costmap.py holds both to the eager expressions bit for bit.
+  as numpy forms it from float64 points, (dx * dx) + (dy * dy) and no contraction, so the same
+  points go.
+- `lookup` and `along`: the cost under float32 points, and under the S points along each step's
+  chord of K plans (phi1's evaluation points), where eager PyTorch took a dozen tensor passes (lerps,
+  concatenation, floor, clamp, gather). The arithmetic is PyTorch's: the chord points as
+  `torch.lerp` forms them in its AVX2 and AVX-512 kernels (one fused multiply-add from the nearer
+  end, the weight's side chosen at 0.5), the cell as floor((x - origin) * (1 / resolution)) in
+  float32, clamped onto the grid. `llvm.fma` is exact on every CPU (in software where there is no
+  FMA unit), so these are the same bits on every machine; eager `torch.lerp` differs from them only
+  in a torch running its kernels without FMA (`ATEN_CPU_CAPABILITY=default`), for weights that are not
+  powers of two (1/3, 1/5, ...). tests/planner/test_costmap.py holds both to the eager expressions
+  bit for bit on maps whose cells are one float32 ulp wide, where any other rounding shows.
 """
 
 from __future__ import annotations
@@ -31,13 +36,12 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-_JIT = {"cache": True, "nogil": True}  # no fast-math: every result must round as numpy's or torch's
-_F = np.float32
+EXACT = {"cache": True, "nogil": True}  # no fast-math: every result must round as numpy's or torch's
 
 
 @intrinsic
 def _fma(typingctx, a, b, c):  # noqa: ARG001 - numba's intrinsic signature
-    """a * b + c rounded once (float32), as `torch.lerp`'s kernel computes it."""
+    """a * b + c rounded once (float32), as `torch.lerp`'s vectorised kernel computes it."""
 
     def codegen(context, builder, signature, args):  # noqa: ARG001
         f = ir.FloatType()
@@ -47,7 +51,7 @@ def _fma(typingctx, a, b, c):  # noqa: ARG001 - numba's intrinsic signature
     return types.float32(types.float32, types.float32, types.float32), codegen
 
 
-@numba.njit(inline="always", **_JIT)
+@numba.njit(inline="always", **EXACT)
 def _cost_at(x, y, origin_x, origin_y, inverse, cost):  # pragma: no cover - compiled
     """The cost of the cell under (x, y), float32 throughout, clamped onto the grid."""
     rows, cols = cost.shape
@@ -56,7 +60,7 @@ def _cost_at(x, y, origin_x, origin_y, inverse, cost):  # pragma: no cover - com
     return cost[r, c]
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def squared_distance(occupied, n, out):  # pragma: no cover - compiled
     """out (rows, cols) float32: the squared distance in cells from each cell centre to the nearest
     occupied cell centre of `occupied` (rows, cols) bool, where it is <= n^2; +inf elsewhere."""
@@ -120,7 +124,7 @@ def squared_distance(occupied, n, out):  # pragma: no cover - compiled
             out[q, c] = np.float32(d2) if d2 <= limit else inf
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def far_from(points, centres, radius_sq, keep):  # pragma: no cover - compiled
     """keep (M,) bool: point m of `points` (M, 2) lies farther than sqrt(radius_sq) from every centre
     of `centres` (H, 2) (a NaN distance is not farther)."""
@@ -135,7 +139,7 @@ def far_from(points, centres, radius_sq, keep):  # pragma: no cover - compiled
         keep[m] = ok
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def costs(squared, table, out):  # pragma: no cover - compiled
     """out (rows, cols) float32: table[squared distance] (`table`'s last entry for +inf and anything
     beyond it), with the outermost ring of cells 0."""
@@ -153,19 +157,19 @@ def costs(squared, table, out):  # pragma: no cover - compiled
         out[r, cols - 1] = 0.0
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def lookup(xy, origin_x, origin_y, inverse, cost, out):  # pragma: no cover - compiled
     """out (N,) float32: the cost under each of the points xy (N, 2) float32."""
     for i in range(xy.shape[0]):
         out[i] = _cost_at(xy[i, 0], xy[i, 1], origin_x, origin_y, inverse, cost)
 
 
-@numba.njit(**_JIT)
+@numba.njit(**EXACT)
 def along(start_x, start_y, states, fractions, origin_x, origin_y, inverse, cost, out):  # pragma: no cover
     """out (K, T * S) float32: the cost at the S points `fractions` (S,) of the way along each step's
     chord, from the plan's previous position (the start for step 0) to states (K, T, >=2) float32."""
     plans, steps = states.shape[0], states.shape[1]
-    half = _F(0.5)
+    half, one = np.float32(0.5), np.float32(1.0)
     for k in range(plans):
         x0, y0 = start_x, start_y
         for t in range(steps):
@@ -176,6 +180,6 @@ def along(start_x, start_y, states, fractions, origin_x, origin_y, inverse, cost
                 if abs(w) < half:  # torch.lerp: from the start below a weight of 0.5, from the end above
                     x, y = _fma(w, dx, x0), _fma(w, dy, y0)
                 else:
-                    x, y = _fma(w - _F(1.0), dx, x1), _fma(w - _F(1.0), dy, y1)
+                    x, y = _fma(w - one, dx, x1), _fma(w - one, dy, y1)
                 out[k, t * fractions.shape[0] + s] = _cost_at(x, y, origin_x, origin_y, inverse, cost)
             x0, y0 = x1, y1

@@ -81,7 +81,10 @@ class MapCritic(Critic):
     """phi1: the local costmap along the plan, averaged over the substeps of each step."""
 
     name = "map"
-    _fractions = np.zeros(0, dtype=np.float32)
+
+    def __init__(self, params: CriticParams) -> None:
+        super().__init__(params)
+        self._fractions = np.zeros(0, dtype=np.float32)
 
     def raw(self, ctx: CriticContext) -> torch.Tensor:
         s = ctx.substeps

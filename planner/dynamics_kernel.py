@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import numba
 
+from planner.costmap_kernel import EXACT  # the same options: no fast-math
 
-@numba.njit(inline="always", cache=True, nogil=True)
+
+@numba.njit(inline="always", **EXACT)
 def _clamp(x, lo, hi):  # pragma: no cover - compiled
     """torch.clamp: min(max(x, lo), hi), a NaN in any of them the result."""
     if x != x or lo != lo or hi != hi:
@@ -27,7 +29,7 @@ def _clamp(x, lo, hi):  # pragma: no cover - compiled
     return x
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(**EXACT)
 def clip_sequence(actions, current, lo, hi, reach, out):  # pragma: no cover - compiled
     """out (K, T, 2): actions (K, T, 2) within the bounds [lo, hi] (2,), step 0 in the window of
     current (1 or K, 2), each later step within `reach` (2,) of the one before it."""

@@ -10,8 +10,10 @@ Per batch of K requested action sequences (`SamplingCore.evaluate`, once per ite
   DynamicWindowClipping per sample and step (the clipped velocity is the next step's current one),
   unicycle rollout, prediction given the plans, every critic -> per-term (K,) costs and their sum.
 
-Everything in the batch path is torch (float32, CPU), with no Python loop over K; the only loop
-over T is the window clipping, which is sequential by definition.
+Everything in the batch path is float32 on the CPU, with no Python loop over K: torch tensors, and
+compiled loops where eager passes cost more than their arithmetic (the window clipping, sequential
+over T by definition, `planner.dynamics_kernel`; phi1's map points, `planner.costmap_kernel`; phi2,
+`planner.collision_kernel`), each tested against the eager expression it replaced.
 """
 
 from __future__ import annotations

@@ -35,6 +35,8 @@ class TorchDynamics:
         if method not in ("exact", "euler"):
             raise ValueError(f"method must be 'exact' or 'euler', got {method!r}")
         self.exact = method == "exact"
+        if dtype not in (torch.float32, torch.float64):
+            raise ValueError(f"dtype must be torch.float32 or torch.float64, got {dtype}")
         self.dtype = dtype
         self.limits = limits
         self.bound_lo = torch.tensor([limits.v_min_mps, -limits.w_max_radps], dtype=dtype)
@@ -77,12 +79,17 @@ class TorchDynamics:
         # previous action that is within them too cannot leave them. So the bounds are applied to
         # every request and the steps after the first are clamped by the rate only; only step 0,
         # whose `current` is a measurement that may lie outside the bounds, gets the full window.
-        # One compiled pass (`planner.dynamics_kernel`, imported here so that GCBC, which never
-        # clips a sequence, does not load numba).
+        # One compiled pass (`planner.dynamics_kernel`, imported on first use: nothing else that
+        # uses these dynamics needs numba), in the dynamics' own dtype.
         from planner.dynamics_kernel import clip_sequence
 
+        if actions.dtype != self.dtype or current.dtype != self.dtype:
+            raise TypeError(
+                f"clip_sequence: actions and current must be {self.dtype}, got {actions.dtype}, {current.dtype}"
+            )
+
         def arr(x: torch.Tensor) -> np.ndarray:
-            return np.ascontiguousarray(x.detach().to(self.dtype).numpy())
+            return np.ascontiguousarray(x.detach().numpy())
 
         out = torch.empty(actions.shape, dtype=self.dtype)
         clip_sequence(arr(actions), arr(current.reshape(-1, ACTION_DIM)), *self._limits, out.numpy())

@@ -14,6 +14,7 @@ from planner.api import OccupancyGrid
 from planner.costmap import (
     CostmapBuilder,
     CostmapParams,
+    LocalCostmap,
     distance_transform,
     profile,
     remove_near,
@@ -210,3 +211,78 @@ def test_lookup_is_the_eager_lookup_bit_for_bit():
     assert torch.equal(cm.lookup(xy), _eager_lookup(cm, xy))
     assert torch.equal(cm.lookup(xy[:, ::2]), _eager_lookup(cm, xy[:, ::2]))  # a strided view
     assert cm.lookup(xy).shape == (7, 33)
+
+
+def _fma_lerp_torch() -> bool:
+    """Whether this torch runs its CPU kernels with FMA (AVX2 / AVX-512 builds): there eager
+    torch.lerp rounds once, as `costmap_kernel.along` does everywhere."""
+    return torch.backends.cpu.get_cpu_capability() in ("AVX2", "AVX512")
+
+
+@pytest.mark.skipif(not _fma_lerp_torch(), reason="eager torch.lerp rounds twice without FMA kernels")
+@pytest.mark.parametrize("substeps", [2, 3, 5, 7])
+def test_chord_points_round_as_torch_lerp_on_cells_one_ulp_wide(substeps):
+    # a one-row map over x in [0.25, 0.5) with cells of 2^-24 m, two float32 ulps there (x - 0.25 and
+    # its scaling are exact), costing the low 12 bits of their column; plans whose steps cross from
+    # [0.125, 0.25) into [0.25, 0.5) and back, so that the product in the lerp is as coarse as its
+    # sum: a chord point rounded any other way (no FMA, from the far end, in float64) lands in
+    # another cell and shows in its cost (points below 0.25 all fall in the first cell)
+    cells = 2**22
+    cost = (torch.arange(cells, dtype=torch.float32) % 4096).reshape(1, cells)
+    cm = LocalCostmap((0.25, 0.0), 2.0**-24, cost, np.zeros((1, 1), np.float32))
+    g = torch.Generator().manual_seed(substeps)
+    low = 0.125 + torch.rand(400, 6, generator=g) * 0.125
+    high = 0.25 + torch.rand(400, 6, generator=g) * 0.25
+    xs = torch.stack([low, high], 2).reshape(400, 12)
+    start = torch.tensor([0.2, 0.0, 0.0])
+    states = torch.stack([xs, torch.zeros(400, 12), torch.zeros(400, 12)], -1)
+    fractions = np.arange(1, substeps + 1, dtype=np.float32) / np.float32(substeps)
+    want = _eager_lookup(cm, _eager_chord_points(start, states, substeps))
+    assert torch.equal(cm.along(start, states, fractions), want)
+    # the map does resolve a rounding: the chord points rounded twice land elsewhere
+    robot = states[..., :2]
+    prev = torch.cat([start[:2].expand(400, 1, 2), robot[:, :-1]], dim=1)
+    unfused = torch.stack([prev + float(w) * (robot - prev) for w in fractions], dim=2).reshape(400, -1, 2)
+    assert not torch.equal(_eager_lookup(cm, unfused), want)
+
+
+def test_lookup_on_the_cell_edges_is_the_eager_lookup():
+    # points one float32 step either side of, and on, every cell edge of a window a few metres from
+    # the origin, each cell costing its own index: a cell rule in float64, or by division, differs
+    b = CostmapBuilder(CostmapParams(), 0.178, 3.36)
+    built = b.build(np.array([3.3, -7.1]), np.zeros((0, 2)), None)
+    index = torch.arange(built.cost.numel(), dtype=torch.float32).reshape(built.cost.shape)
+    cm = LocalCostmap(built.origin_xy, built.resolution_m, index, built.squared_cells)
+    k = np.arange(1, cm.cost.shape[1] - 1)
+    edge = np.float32(cm.origin_xy[0] + k * cm.resolution_m)
+    x = np.concatenate([np.nextafter(edge, -np.inf), edge, np.nextafter(edge, np.inf)])
+    for y in (np.float32(cm.origin_xy[1] + 41.5 * cm.resolution_m), np.float32(cm.origin_xy[1] + 41 * cm.resolution_m)):
+        xy = torch.from_numpy(np.stack([x, np.full_like(x, y)], 1))
+        assert torch.equal(cm.lookup(xy), _eager_lookup(cm, xy))
+        assert torch.equal(cm.lookup(xy[:, [1, 0]]), _eager_lookup(cm, xy[:, [1, 0]]))  # edges in y
+
+
+def test_lookups_refuse_what_the_kernels_cannot_read():
+    cm = CostmapBuilder(CostmapParams(), 0.178, 1.0).build(np.zeros(2), np.zeros((0, 2)), None)
+    with pytest.raises(TypeError, match="float32"):
+        cm.lookup(torch.zeros(3, 2, dtype=torch.float64))
+    with pytest.raises(ValueError, match=r"\(N, >=2\)"):
+        cm.lookup(torch.zeros(3, 1))
+    with pytest.raises(ValueError, match=r"\(N, N, >=2\)"):
+        cm.along(torch.zeros(3), torch.zeros(4, 5, 1), np.ones(1, np.float32))
+    with pytest.raises(ValueError, match="start"):
+        cm.along(torch.zeros(1), torch.zeros(4, 5, 3), np.ones(1, np.float32))
+    # (x, y, yaw) points: x and y are read
+    xyz = torch.tensor([[0.02, 0.02, 9.0]])
+    assert torch.equal(cm.lookup(xyz), cm.lookup(xyz[:, :2]))
+    with pytest.raises(ValueError, match=r"\(M, 2\) and \(H, 2\)"):
+        remove_near(np.zeros((4, 3)), np.zeros((1, 2)), 0.3)
+    with pytest.raises(ValueError, match=r"\(M, 2\) and \(H, 2\)"):
+        remove_near(np.zeros((4, 2)), np.zeros((1, 1)), 0.3)
+
+
+def test_squared_distance_transform_takes_any_bound():
+    # a bound past the grid's diagonal (even one whose square overflows 64 bits) is no bound
+    occ = np.zeros((7, 9), bool)
+    occ[2, 3] = True
+    np.testing.assert_array_equal(squared_distance_transform(occ, 2**62), _brute_squared(occ, 100))

@@ -188,3 +188,13 @@ def test_clip_sequence_is_the_eager_clamps_bit_for_bit(dtype):
     strided, zero = request[:, ::2], torch.zeros(2, dtype=dtype)
     want = _eager_clip_sequence(dyn, strided, zero).nan_to_num(7.0)
     assert torch.equal(dyn.clip_sequence(strided, zero).nan_to_num(7.0), want)
+
+
+def test_clip_sequence_runs_in_the_dynamics_dtype():
+    dyn = TorchDynamics(LIMITS, 0.4)
+    with pytest.raises(TypeError, match="float32"):
+        dyn.clip_sequence(torch.zeros(3, 4, 2, dtype=torch.float64), torch.zeros(2))
+    with pytest.raises(TypeError, match="float32"):
+        dyn.clip_sequence(torch.zeros(3, 4, 2), torch.zeros(2, dtype=torch.float64))
+    with pytest.raises(ValueError, match="float32 or torch.float64"):
+        TorchDynamics(LIMITS, 0.4, dtype=torch.bfloat16)
