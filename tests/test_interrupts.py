@@ -65,13 +65,20 @@ def test_only_the_first_signal_is_raised_while_cleaning_up() -> None:
 
 def test_without_raised_the_previous_handler_gets_the_signal() -> None:
     # what the video writer relies on outside `twin run`/`twin render`: Python's own SIGINT handler
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    reached = False
-    with pytest.raises(KeyboardInterrupt):
-        with interrupts.deferred():
-            _signal_self(signal.SIGINT)
-            reached = True
-    assert reached and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # (installed here if the tests inherited SIGINT ignored, as a shell's background job does)
+    inherited = signal.getsignal(signal.SIGINT)
+    if inherited is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        reached = False
+        with pytest.raises(KeyboardInterrupt):
+            with interrupts.deferred():
+                _signal_self(signal.SIGINT)
+                reached = True
+        assert reached and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_discard_drops_the_signal() -> None:
