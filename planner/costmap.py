@@ -120,7 +120,7 @@ def _check_points(what: str, xy: torch.Tensor, batch_dims: int) -> None:
     """The kernels read x and y without bounds checks, in float32: anything else is refused here."""
     if xy.dtype != torch.float32:
         raise TypeError(f"{what} must be float32 (the planners' dtype), got {xy.dtype}")
-    if xy.ndim != batch_dims + 1 or xy.shape[-1] < 2:
+    if xy.ndim < 1 or xy.ndim != batch_dims + 1 or xy.shape[-1] < 2:
         raise ValueError(f"{what} must have shape ({', '.join(['N'] * batch_dims)}, >=2) (x, y), got {tuple(xy.shape)}")
 
 

@@ -272,6 +272,9 @@ def test_lookups_refuse_what_the_kernels_cannot_read():
         cm.along(torch.zeros(3), torch.zeros(4, 5, 1), np.ones(1, np.float32))
     with pytest.raises(ValueError, match="start"):
         cm.along(torch.zeros(1), torch.zeros(4, 5, 3), np.ones(1, np.float32))
+    with pytest.raises(ValueError, match="x, y"):
+        cm.lookup(torch.tensor(0.0))
+    assert cm.lookup(torch.tensor([0.02, 0.02])).shape == ()  # one point
     # (x, y, yaw) points: x and y are read
     xyz = torch.tensor([[0.02, 0.02, 9.0]])
     assert torch.equal(cm.lookup(xyz), cm.lookup(xyz[:, :2]))
