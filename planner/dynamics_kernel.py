@@ -30,20 +30,18 @@ def _clamp(x, lo, hi):  # pragma: no cover - compiled
 
 
 @numba.njit(**EXACT)
-def clip_sequence(actions, current, lo, hi, reach, out):  # pragma: no cover - compiled
-    """out (K, T, 2): actions (K, T, 2) within the bounds [lo, hi] (2,), step 0 in the window of
-    current (1 or K, 2), each later step within `reach` (2,) of the one before it."""
+def clip_sequence(actions, window_lo, window_hi, lo, hi, reach, out):  # pragma: no cover - compiled
+    """out (K, T, 2): actions (K, T, 2) within the bounds [lo, hi] (2,), step 0 also within the
+    dynamic window [window_lo, window_hi] (1 or K, 2) of the measured velocity (`TorchDynamics.window`),
+    each later step within `reach` (2,) of the one before it."""
     plans, steps = actions.shape[0], actions.shape[1]
     if steps == 0:  # nothing to clip (and no step 0 to read)
         return
-    shared = current.shape[0] == 1
+    shared = window_lo.shape[0] == 1
     for k in range(plans):
         now = 0 if shared else k
         for d in range(2):
-            c = current[now, d]
-            window_lo = _clamp(c - reach[d], lo[d], hi[d])
-            window_hi = _clamp(c + reach[d], lo[d], hi[d])
-            previous = _clamp(_clamp(actions[k, 0, d], lo[d], hi[d]), window_lo, window_hi)
+            previous = _clamp(_clamp(actions[k, 0, d], lo[d], hi[d]), window_lo[now, d], window_hi[now, d])
             out[k, 0, d] = previous
             for t in range(1, steps):
                 x = _clamp(actions[k, t, d], lo[d], hi[d])

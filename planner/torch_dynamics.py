@@ -91,8 +91,9 @@ class TorchDynamics:
         def arr(x: torch.Tensor) -> np.ndarray:
             return np.ascontiguousarray(x.detach().numpy())
 
+        window_lo, window_hi = self.window(current.reshape(-1, ACTION_DIM))
         out = torch.empty(actions.shape, dtype=self.dtype)
-        clip_sequence(arr(actions), arr(current.reshape(-1, ACTION_DIM)), *self._limits, out.numpy())
+        clip_sequence(arr(actions), arr(window_lo), arr(window_hi), *self._limits, out.numpy())
         return out
 
     def track(self, state0: torch.Tensor, current: torch.Tensor, waypoints: torch.Tensor) -> torch.Tensor:
